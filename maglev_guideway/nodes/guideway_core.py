@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from ..model import (GuidewayParameters, LinearGuideway, LoadPatches, ModalGuideway, Stepper,
                      build_guideway, check_integrable, make_stepper)
-from ..model.chebyshev import clip_to
+from ..model.chebyshev import ChebyshevFamily, chebyshev_polynomials, fit_chebyshev
 
 FloatArray = NDArray[np.float64]
 
@@ -108,6 +108,58 @@ def validate_loads(names: Sequence[str], position: Sequence[float], velocity: Se
     return MagnetSet(tuple(names), x, v, f), "", ""
 
 
+@dataclass(frozen=True)
+class RailSeries:
+    """Chebyshev series of the rail readout rows, fitted once to the model's exact rows.
+
+    Φ(x) = ∫₀ˣ z_rail (the rows of ``footprint_matrix("rail", 0, x)`` times x) and z_rail(x)
+    (``deflection_matrix("rail", x)``), both as one :class:`ChebyshevFamily` from the model's
+    ``fit_chebyshev``: evaluating both at every footprint edge is then one set of Chebyshev
+    polynomials and one matrix product, instead of the closed-form mode shapes' dozens of small
+    numpy calls. Mode shapes are entire functions, so the series agree with the rows to rounding
+    (checked at start-up to 1e-12 of their largest value).
+    """
+
+    span: float        #: m
+    degree: int        #: Chebyshev terms N
+    #: (3N, 2n): maps the state [q; q̇] to the coefficients of Φ·q, Φ·q̇ and z·q.
+    state_map: FloatArray
+
+    @classmethod
+    def fit(cls, guideway: LinearGuideway, tol: float = 1e-12) -> "RailSeries | None":
+        """The series of a modal guideway, or None where they do not reproduce the rows to
+        ``tol`` (the piecewise cubic rows of ``fe`` are not smooth and do not converge)."""
+        if not isinstance(guideway, ModalGuideway):
+            return None
+        span, n = float(guideway.span_length), guideway.n_dof
+
+        def rows(x: FloatArray) -> FloatArray:
+            integral = guideway.footprint_matrix("rail", np.zeros_like(x), x) * x[:, None]
+            return np.vstack([integral.T, guideway.deflection_matrix("rail", x).T])
+
+        try:
+            family: ChebyshevFamily = fit_chebyshev(rows, span)
+        except RuntimeError:
+            return None
+        x = np.linspace(0.0, span, 97)
+        exact = rows(x)
+        if np.max(np.abs(family(x) - exact)) > tol * max(float(np.max(np.abs(exact))), 1e-300):
+            return None
+        c_integral, c_deflection = family.coefficients[:n].T, family.coefficients[n:].T   # (N, n)
+        state_map = np.zeros((3 * family.degree, 2 * n))
+        state_map[: family.degree, :n] = c_integral
+        state_map[family.degree: 2 * family.degree, n:] = c_integral
+        state_map[2 * family.degree:, :n] = c_deflection
+        return cls(span, family.degree, state_map)
+
+    def evaluate(self, x: FloatArray, q: FloatArray, qdot: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(Φ(x)·q (m²), Φ(x)·q̇ (m²/s), z(x)·q (m)) at x (any shape; clipped to the span)."""
+        coefficients = (self.state_map @ np.concatenate((q, qdot))).reshape(3, self.degree)
+        values = chebyshev_polynomials(x, self.span, self.degree) @ coefficients.T
+        return values[..., 0], values[..., 1], values[..., 2]
+
+
 class GuidewaySim:
     """The model's stepper with the readouts the node publishes.
 
@@ -127,6 +179,9 @@ class GuidewaySim:
         self.magnet_length = float(params.load.length)
         self.span = float(params.span_length)
         self.k = 0
+        self._half_footprint = np.array([[-0.5], [0.5]]) * self.magnet_length   # m, edges - centre
+        self._edge_sign = np.array([[-1.0], [1.0]])   # the rear edge leaves, the front one enters
+        self._series = RailSeries.fit(self.guideway)
         self.set_probes(probe_positions)
         self.set_profile_points(profile_points)
 
@@ -166,43 +221,34 @@ class GuidewaySim:
     def rail_at(self, magnets: MagnetSet) -> tuple[FloatArray, FloatArray]:
         """Rail deflection averaged over each magnet's footprint (m) and its rate (m/s).
 
-        ``magnets`` are at the current time. The footprint mean is read with the model's own
-        load operator: by virtual work, the generalised force of a unit uniform patch
-        (``load_input @ load_features``) is the row that integrates the loaded deck's deflection
-        over the patch, so the mean is that row times q over the on-span width (the same
-        operator the stepper applies, and several times cheaper than ``footprint_matrix``). The
-        guideway beyond the span is rigid (as for the loads), so the mean is the on-span integral
-        over the full footprint length l and a footprint wholly off the span reads 0. The rate is
-        the total derivative as the footprint moves with the magnet, exactly: with the on-span
-        part [a, b], dm/dt = rows·q̇ + [v_b z(b) − v_a z(a)] / l, where an edge moves at the
+        ``magnets`` are at the current time. The guideway beyond the span is rigid (as for the
+        loads), so the mean is the on-span integral of the rail deflection over the full
+        footprint length l, (Φ(b) − Φ(a)) / l with the on-span part [a, b] and Φ(x) = ∫₀ˣ z_rail,
+        and a footprint wholly off the span reads 0 (the model's ``footprint_matrix``). The rate
+        is the total derivative as the footprint moves with the magnet, exactly:
+        dm/dt = (Φ(b) − Φ(a))·q̇ / l + [v_b z(b) − v_a z(a)] / l, where an edge moves at the
         magnet's speed while it is on the span and not at all while it is clipped to a span end.
+        Φ and z come from :class:`RailSeries` where it applies (one Chebyshev evaluation for all
+        edges), else from the model's ``footprint_matrix`` and ``deflection_matrix``.
         """
         n = magnets.count
         if n == 0:
             return np.zeros(0), np.zeros(0)
-        g, q, qdot = self.guideway, self.stepper.q, self.stepper.qdot
+        q, qdot = self.stepper.q, self.stepper.qdot
         length = self.magnet_length
-        x, v = magnets.position, magnets.velocity
-        lo, hi = x - 0.5 * length, x + 0.5 * length
-        a, b = clip_to(lo, 0.0, self.span), clip_to(hi, 0.0, self.span)
-        rows = (self._unit_patch_features(lo, hi) @ g.load_input.T) / length
-        mean = rows @ q
-        rate = rows @ qdot
-        on = b > a
-        if np.any(on):
-            edges = g.deflection_matrix("rail", np.concatenate([a[on], b[on]])) @ q
-            z_a, z_b = edges[: np.count_nonzero(on)], edges[np.count_nonzero(on):]
-            v_a = np.where((lo[on] > 0.0) & (lo[on] < self.span), v[on], 0.0)
-            v_b = np.where((hi[on] > 0.0) & (hi[on] < self.span), v[on], 0.0)
-            rate[on] += (v_b * z_b - v_a * z_a) / length
+        edges = magnets.position + self._half_footprint           # (2, P): rear and front edges
+        if self._series is not None:
+            integral_q, integral_qdot, z = self._series.evaluate(edges, q, qdot)
+            mean = (integral_q[1] - integral_q[0]) / length
+            rate = (integral_qdot[1] - integral_qdot[0]) / length
+        else:
+            rows = self.guideway.footprint_matrix("rail", edges[0], edges[1])
+            mean, rate = rows @ q, rows @ qdot
+            z = (self.guideway.deflection_matrix("rail", edges.ravel()) @ q).reshape(edges.shape)
+        moving = (edges > 0.0) & (edges < self.span)
+        flux = (moving * (self._edge_sign * magnets.velocity)) * z
+        rate += (flux[1] + flux[0]) / length
         return mean, rate
-
-    def _unit_patch_features(self, lo: FloatArray, hi: FloatArray) -> FloatArray:
-        """load_features of unit patches [lo_i, hi_i], one row each (the model's own operator)."""
-        g = self.guideway
-        if isinstance(g, ModalGuideway):
-            return g.unit_patch_features(lo, hi)
-        return g.load_features(lo[:, None], hi[:, None], 1.0)
 
     def probes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(deflection m, velocity m/s, acceleration m/s²) at the probes, bridge rows first."""
