@@ -189,7 +189,7 @@ class GuidewaySim:
     def set_probes(self, positions: Sequence[float]) -> None:
         """Probe rows for bridge then rail at each position; names ``bridge@12.000``."""
         xs = [float(x) for x in positions]
-        self.probe_names = [f"{deck}@{x:.3f}" for deck in ("bridge", "rail") for x in xs]
+        self.probe_names = tuple(f"{deck}@{x:.3f}" for deck in ("bridge", "rail") for x in xs)
         if xs:
             self._probe_rows = np.vstack([self.guideway.deflection_matrix(deck, xs) for deck in ("bridge", "rail")])
         else:
@@ -249,6 +249,10 @@ class GuidewaySim:
         flux = (moving * (self._edge_sign * magnets.velocity)) * z
         rate += (flux[1] + flux[0]) / length
         return mean, rate
+
+    def probe_deflections(self) -> FloatArray:
+        """Deflection (m) at the probes, bridge rows first (the first of :meth:`probes`)."""
+        return self._probe_rows @ self.stepper.q
 
     def probes(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(deflection m, velocity m/s, acceleration m/s²) at the probes, bridge rows first."""

@@ -57,9 +57,10 @@ from . import recording
 from ..jsonsafe import finite_json
 from .common import (CLOCK_QOS, DIAGNOSTICS_QOS, LOADS_QOS, PROFILE_QOS, SERIES_QOS, STATE_QOS,
                      ThrottledLog, guarded, ns_to_stamp, percentile, seconds_to_ns,
-                     run_node, stamp_to_ns)
+                     run_node)
 from .guideway_core import NO_MAGNETS, REJECT_REASONS, GuidewaySim, Limits, MagnetSet, validate_loads
 from .params import NodeParam, declare, model_params
+from .wire import JointStateEncoder, decode_joint_state, encode_clock
 
 NODE_NAME = "guideway_node"
 MODES = ("lockstep", "realtime")
@@ -150,7 +151,11 @@ class GuidewayNode(Node):
         self._request_wall = time.monotonic()       # when the current request was first published
         self._last_resend = time.monotonic()
         self._last_hold = time.monotonic()
-        self._state_msg = JointState()
+        self._state_bytes = b""                        # the current request (CDR), re-sent while waiting
+        self._state_stamp_ns = 0
+        self._clock_bytes = b""
+        self._rail_encoder = JointStateEncoder(self.frame_id)
+        self._probe_encoder = JointStateEncoder(self.frame_id)
         self._first_step_wall: float | None = None
         self._last_step_wall: float | None = None
         self._diag_prev = (time.monotonic(), 0, 0.0)
@@ -170,7 +175,8 @@ class GuidewayNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "guideway/profile_markers", PROFILE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.mode == "lockstep" else None
-        self.sub_loads = self.create_subscription(JointState, "vehicle/magnet_loads", self._on_loads, LOADS_QOS)
+        self.sub_loads = self.create_subscription(JointState, "vehicle/magnet_loads", self._on_loads, LOADS_QOS,
+                                                  raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -255,20 +261,22 @@ class GuidewayNode(Node):
             self.recorder.write("vehicle/gaps", msg, None)
 
     @guarded
-    def _on_loads(self, msg: JointState) -> None:
+    def _on_loads(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._handle_loads(msg)
+        self._handle_loads(data)
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
 
-    def _handle_loads(self, msg: JointState) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _handle_loads(self, data: bytes) -> None:
+        """One ``vehicle/magnet_loads`` message, as the CDR bytes of the raw subscription."""
+        msg = decode_joint_state(data)
+        stamp_ns = msg.stamp_ns
         magnets, reason, text = validate_loads(msg.name, msg.position, msg.velocity, msg.effort, self.limits)
         if magnets is None:
             self._reject(reason, text, stamp_ns)
             return
         if self.recorder is not None:
-            self.recorder.write("vehicle/magnet_loads", msg, stamp_ns)
+            self.recorder.write("vehicle/magnet_loads", data, stamp_ns)
         with self._lock:
             if stamp_ns < self._last_accepted_ns:
                 self._reject("stamp_order", f"stamp is older than the last accepted "
@@ -326,27 +334,22 @@ class GuidewayNode(Node):
 
     def _publish_request(self) -> None:
         """Publish rail_at_magnets stamped t_k (first: it releases the controller) and /clock."""
-        stamp_ns = self._stamp_ns(self.sim.k)
-        msg = self._rail_message(stamp_ns)
-        self.pub_state.publish(msg)
-        self._state_msg = msg
+        self._publish_state(self._stamp_ns(self.sim.k))
         if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=msg.header.stamp))
+            self._clock_bytes = encode_clock(self._state_stamp_ns)
+            self.pub_clock.publish(self._clock_bytes)
         now = time.monotonic()
         self._request_wall = now
         self._last_resend = now
         self._last_hold = now
 
-    def _rail_message(self, stamp_ns: int) -> JointState:
+    def _publish_state(self, stamp_ns: int) -> None:
+        """Read the rail under the current magnets and publish it (serialized once, kept for
+        re-sending and recording)."""
         z, rate = self.sim.rail_at(self._current)
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.header.frame_id = self.frame_id
-        msg.name = list(self._current.names)
-        msg.position = z.tolist()
-        msg.velocity = rate.tolist()
-        msg.effort = self._current.force.tolist()
-        return msg
+        self._state_bytes = self._rail_encoder.encode(stamp_ns, self._current.names, z, rate, self._current.force)
+        self._state_stamp_ns = stamp_ns
+        self.pub_state.publish(self._state_bytes)
 
     @guarded
     def _lockstep_watchdog(self) -> None:
@@ -357,9 +360,9 @@ class GuidewayNode(Node):
             now = time.monotonic()
             waited = now - self._request_wall
             if now - self._last_resend >= self.cfg["lockstep.resend_period"]:
-                self.pub_state.publish(self._state_msg)
+                self.pub_state.publish(self._state_bytes)
                 if self.pub_clock is not None:
-                    self.pub_clock.publish(ClockMsg(clock=self._state_msg.header.stamp))
+                    self.pub_clock.publish(encode_clock(self._state_stamp_ns))
                 self._last_resend = now
                 self.counters["resent_requests"] += 1
             if waited >= self.cfg["lockstep.timeout_s"]:
@@ -433,34 +436,38 @@ class GuidewayNode(Node):
         self._last_step_wall = time.monotonic()
         self.counters["steps"] += 1
         stamp_ns = self._stamp_ns(self.sim.k)
-        msg = self._rail_message(stamp_ns)
-        self.pub_state.publish(msg)
-        self._state_msg = msg
+        self._publish_state(stamp_ns)
         self.counters["published"] += 1
         self._publish_outputs(stamp_ns)
 
     # ------------------------------------------------------------------ outputs
     def _publish_outputs(self, stamp_ns: int) -> None:
-        stamp = ns_to_stamp(stamp_ns)
-        if self.cfg["probes.enabled"] and self.sim.probe_names:
-            z, v, a = self.sim.probes()
-            msg = JointState()
-            msg.header.stamp = stamp
-            msg.header.frame_id = self.frame_id
-            msg.name = self.sim.probe_names
-            msg.position = z.tolist()
-            msg.velocity = v.tolist()
-            msg.effort = a.tolist()
-            self.pub_probes.publish(msg)
-            self._track_peaks(msg.name, msg.position, self.sim.time)
-            if self.recorder is not None:
-                self.recorder.write("guideway/probes", msg, stamp_ns)
-        if self.recorder is not None:
-            self.recorder.write("guideway/rail_at_magnets", self._state_msg, stamp_ns)
+        """Everything of a step after the request: recording, probes, peaks, profile.
+
+        A message nobody takes is not built: the probes are published while
+        ``guideway/probes`` has a subscriber or is recorded (checked every step, so a
+        subscriber gets every step from the first one after it matched; a volatile topic
+        delivers nothing earlier anyway), the profile likewise. The probe peaks of the summary
+        are tracked every step regardless.
+        """
+        recorder = self.recorder
+        if recorder is not None:
+            recorder.write("guideway/rail_at_magnets", self._state_bytes, stamp_ns)
             if self.pub_clock is not None:
-                self.recorder.write("/clock", ClockMsg(clock=stamp), stamp_ns)
+                recorder.write("/clock", self._clock_bytes, stamp_ns)
+        if self.cfg["probes.enabled"] and self.sim.probe_names:
+            record = recorder is not None and recorder.records("guideway/probes")
+            if record or self.pub_probes.get_subscription_count() > 0:
+                z, v, a = self.sim.probes()
+                data = self._probe_encoder.encode(stamp_ns, self.sim.probe_names, z, v, a)
+                self.pub_probes.publish(data)
+                if record:
+                    recorder.write("guideway/probes", data, stamp_ns)
+            else:
+                z = self.sim.probe_deflections()
+            self._track_peaks(self.sim.probe_names, z.tolist(), self.sim.time)
         if self._profile_every and self.sim.k % self._profile_every == 0:
-            self._publish_profile(stamp)
+            self._publish_profile(ns_to_stamp(stamp_ns))
 
     def _track_peaks(self, names: Sequence[str], values: Sequence[float], t: float) -> None:
         for name, value in zip(names, values):

@@ -42,9 +42,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from ..vehicle import VehicleConfigError, VehicleModel, VehicleParams, params_from_dict
-from .common import (LOADS_QOS, SERIES_QOS, STATE_SUB_QOS, ThrottledLog, guarded, ns_to_stamp,
-                     run_node, seconds_to_ns, stamp_to_ns)
+from .common import LOADS_QOS, SERIES_QOS, STATE_SUB_QOS, ThrottledLog, guarded, run_node, seconds_to_ns
 from .params import NodeParam, declare
+from .wire import JointStateData, JointStateEncoder, decode_joint_state
 
 NODE_NAME = "vehicle_node"
 
@@ -119,7 +119,7 @@ class VehicleNode(Node):
         self.after_end_ns = seconds_to_ns(values["after_end_s"])
         self.wait_warn_s: float = values["wait_warn_s"]
         self.summary_path: str = values["summary_path"]
-        self.names = list(self.model.names)
+        self.names = tuple(self.model.names)
         self._index = {n: i for i, n in enumerate(self.names)}
         self.counters: Counter[str] = Counter()
         self.done = False
@@ -130,7 +130,9 @@ class VehicleNode(Node):
         self._prev_r = np.zeros(len(self.names))
         self._prev_rdot = np.zeros(len(self.names))
         self._latest_r = (np.zeros(len(self.names)), np.zeros(len(self.names)))
-        self._last_msg = JointState()
+        self._last_loads = b""          # the last answer (CDR), repeated for a re-sent request
+        self._loads_encoder = JointStateEncoder()
+        self._gaps_encoder = JointStateEncoder()
         self._last_request_wall = time.monotonic()
         self._gap_extremes = [math.inf, -math.inf]
         self._first_wall: float | None = None
@@ -143,7 +145,7 @@ class VehicleNode(Node):
         self.pub_loads = self.create_publisher(JointState, "vehicle/magnet_loads", LOADS_QOS)
         self.pub_gaps = self.create_publisher(JointState, "vehicle/gaps", SERIES_QOS) if self.model.is_ems else None
         self.sub_rail = self.create_subscription(JointState, "guideway/rail_at_magnets", self._on_rail,
-                                                 STATE_SUB_QOS)
+                                                 STATE_SUB_QOS, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.25, self._watchdog, clock=steady)
         self._param_client = None
@@ -161,66 +163,61 @@ class VehicleNode(Node):
             f"{self.vparams.start_position:g} m to {self.vparams.end_position:g} m")
 
     # ------------------------------------------------------------------ helpers
-    def _rail_of(self, msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+    def _rail_of(self, msg: JointStateData) -> tuple[np.ndarray, np.ndarray]:
         """Rail deflection and rate per own magnet (0 for magnets the message does not name)."""
         n = len(self.names)
-        if list(msg.name) == self.names and len(msg.position) == n and len(msg.velocity) == n:
-            r, rdot = np.array(msg.position, dtype=float), np.array(msg.velocity, dtype=float)
+        if msg.name == self.names and len(msg.position) == n and len(msg.velocity) == n:
+            r, rdot = msg.position, msg.velocity
         else:
             r, rdot = np.zeros(n), np.zeros(n)
-            pos, vel = list(msg.position), list(msg.velocity)
+            pos, vel = msg.position, msg.velocity
             for j, name in enumerate(msg.name):
                 i = self._index.get(name)
                 if i is not None and j < len(pos) and j < len(vel):
                     r[i], rdot[i] = pos[j], vel[j]
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(rdot))):
+        if not (np.isfinite(r).all() and np.isfinite(rdot).all()):
             self.counters["non_finite_rail"] += 1
             self._log.log(self, "warn", "nonfinite", "guideway/rail_at_magnets has non-finite values; "
                           "using zero rail deflection")
             r, rdot = np.zeros(n), np.zeros(n)
         return r, rdot
 
-    def _loads_message(self, stamp_ns: int, t: float, rail: np.ndarray) -> JointState:
+    def _publish_loads(self, stamp_ns: int, t: float, rail: np.ndarray) -> None:
+        """Compute the loads at t and publish them (serialized once, kept for a repeat)."""
         loads = self.model.magnet_loads(t, rail)
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.name = self.names
-        msg.position = loads.position.tolist()
-        msg.velocity = loads.velocity.tolist()
-        msg.effort = loads.force.tolist()
-        return msg
+        self._last_loads = self._loads_encoder.encode(stamp_ns, self.names, loads.position, loads.velocity,
+                                                      loads.force)
+        self.pub_loads.publish(self._last_loads)
 
     def _publish_gaps(self, stamp_ns: int) -> None:
+        """EMS: track the gap extremes; publish vehicle/gaps while it has a subscriber."""
         if self.pub_gaps is None:
             return
         tel = self.model.telemetry()
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.name = self.names
-        msg.position = tel.gap.tolist()
-        msg.velocity = tel.gap_rate.tolist()
-        msg.effort = tel.current.tolist()
-        self.pub_gaps.publish(msg)
+        if self.pub_gaps.get_subscription_count() > 0:
+            self.pub_gaps.publish(self._gaps_encoder.encode(stamp_ns, self.names, tel.gap, tel.gap_rate,
+                                                            tel.current))
         self._gap_extremes[0] = min(self._gap_extremes[0], float(np.min(tel.gap)))
         self._gap_extremes[1] = max(self._gap_extremes[1], float(np.max(tel.gap)))
 
     # ------------------------------------------------------------------ lockstep
     @guarded
-    def _on_rail(self, msg: JointState) -> None:
+    def _on_rail(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._handle_rail(msg)
+        self._handle_rail(decode_joint_state(data))
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
 
-    def _handle_rail(self, msg: JointState) -> None:
+    def _handle_rail(self, msg: JointStateData) -> None:
+        """A ``guideway/rail_at_magnets`` message (lockstep: the request for the loads at its stamp)."""
         if self.done or self.mode != "lockstep":
             if self.mode == "realtime":
                 self._latest_r = self._rail_of(msg)
             return
-        t_ns = stamp_to_ns(msg.header.stamp)
+        t_ns = msg.stamp_ns
         self._last_request_wall = time.monotonic()
         if self._answered_ns is not None and t_ns == self._answered_ns:
-            self.pub_loads.publish(self._last_msg)   # the guideway re-sent its request
+            self.pub_loads.publish(self._last_loads)   # the guideway re-sent its request
             self.counters["repeated_requests"] += 1
             return
         r, rdot = self._rail_of(msg)
@@ -245,8 +242,7 @@ class VehicleNode(Node):
                 return
         if self._first_wall is None:
             self._first_wall = time.monotonic()
-        self._last_msg = self._loads_message(t_ns, t, r)
-        self.pub_loads.publish(self._last_msg)
+        self._publish_loads(t_ns, t, r)
         self._last_wall = time.monotonic()
         self._answered_ns = t_ns
         self._prev_r, self._prev_rdot = r, rdot
@@ -270,8 +266,7 @@ class VehicleNode(Node):
                 return
         if self._first_wall is None:
             self._first_wall = time.monotonic()
-        self._last_msg = self._loads_message(stamp_ns, t, r)
-        self.pub_loads.publish(self._last_msg)
+        self._publish_loads(stamp_ns, t, r)
         self._last_wall = time.monotonic()
         self._prev_r, self._prev_rdot = r, rdot
         self._k += 1

@@ -1,0 +1,180 @@
+"""The per-step messages of the loop as CDR bytes: ``sensor_msgs/JointState`` and ``rosgraph_msgs/Clock``.
+
+The lockstep loop is a ping-pong of small messages, and converting them between rclpy message
+objects and their C structs costs more than everything else a step does (a raw ping-pong of
+serialized bytes runs about 1.7x faster than one of message objects on the same machine). So the
+nodes publish the bytes of :meth:`JointStateEncoder.encode` (``Publisher.publish`` accepts
+``bytes`` and sends them as they are), take ``raw=True`` subscriptions and read them with
+:func:`decode_joint_state`, and hand the very same bytes to the in-process recorder: what is
+recorded is what was published, serialized once.
+
+Encoding: classic CDR (XCDR1) little endian, as rmw_fastrtps writes it: the 4-byte
+encapsulation header ``00 01 00 00``, then the fields aligned to their size (8 at most) relative
+to the end of the header, strings as a uint32 length counting the terminating NUL, sequences as
+a uint32 count and no alignment padding for an empty one; padding bytes are zero and nothing
+follows the last field (what ``maglev_guideway.bag.cdr.CdrCleaner`` makes of rclpy's own
+serialization, which the tests compare byte for byte). Decoding takes any CDR encapsulation:
+little-endian CDR directly, anything else through ``rclpy.serialization.deserialize_message``.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+NS_PER_S = 1_000_000_000
+#: CDR little endian, no options.
+ENCAPSULATION = b"\x00\x01\x00\x00"
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+class WireError(ValueError):
+    """The bytes are not a CDR encoding of the expected message."""
+
+
+def _cdr_string(text: str) -> bytes:
+    raw = text.encode("utf-8") + b"\x00"
+    return _U32.pack(len(raw)) + raw
+
+
+def _pad4(block: bytes) -> bytes:
+    return block + b"\x00" * (-len(block) % 4)
+
+
+def _stamp(stamp_ns: int) -> bytes:
+    sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+    return _STAMP.pack(sec, nanosec)
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """``rosgraph_msgs/msg/Clock`` of a time in nanoseconds (>= 0)."""
+    return ENCAPSULATION + _stamp(stamp_ns)
+
+
+@dataclass(frozen=True)
+class JointStateData:
+    """The fields of a decoded ``sensor_msgs/msg/JointState`` (arrays are read-only)."""
+
+    stamp_ns: int
+    frame_id: str
+    name: tuple[str, ...]
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+
+
+class JointStateEncoder:
+    """Encodes JointStates of one ``frame_id``; the name block is built once per list of names."""
+
+    def __init__(self, frame_id: str = "") -> None:
+        self._frame = _pad4(_cdr_string(frame_id))
+        self._names: tuple[str, ...] | None = None
+        self._prefix = b""
+        self._tails: dict[tuple[int, int, int], struct.Struct] = {}
+
+    def _set_names(self, names: tuple[str, ...]) -> None:
+        block = _U32.pack(len(names)) + b"".join(_pad4(_cdr_string(n)) for n in names)
+        self._names, self._prefix = names, self._frame + block
+        self._tails.clear()
+
+    def _tail(self, counts: tuple[int, int, int]) -> struct.Struct:
+        """The three float64 sequences after the prefix (offsets known from its length)."""
+        fmt = ["<"]
+        offset = 8 + len(self._prefix)   # the stamp, then frame_id and names (4-aligned)
+        for count in counts:
+            fmt.append("I")
+            offset += 4
+            if count:
+                pad = -offset % 8
+                fmt.append(f"{pad}x{count}d" if pad else f"{count}d")
+                offset += pad + 8 * count
+        return struct.Struct("".join(fmt))
+
+    def encode(self, stamp_ns: int, names: Sequence[str], position: Sequence[float] | FloatArray,
+               velocity: Sequence[float] | FloatArray, effort: Sequence[float] | FloatArray) -> bytes:
+        """The CDR bytes of a JointState stamped ``stamp_ns`` (ns) with these fields."""
+        key = names if isinstance(names, tuple) else tuple(names)
+        if key != self._names:
+            self._set_names(key)
+        p = position.tolist() if isinstance(position, np.ndarray) else list(position)
+        v = velocity.tolist() if isinstance(velocity, np.ndarray) else list(velocity)
+        e = effort.tolist() if isinstance(effort, np.ndarray) else list(effort)
+        counts = (len(p), len(v), len(e))
+        tail = self._tails.get(counts)
+        if tail is None:
+            tail = self._tails[counts] = self._tail(counts)
+        return ENCAPSULATION + _stamp(stamp_ns) + self._prefix + tail.pack(counts[0], *p, counts[1], *v,
+                                                                         counts[2], *e)
+
+
+def _read_string(data: bytes, offset: int) -> tuple[str, int]:
+    offset += -(offset - 4) % 4
+    (size,) = _U32.unpack_from(data, offset)
+    start = offset + 4
+    end = start + size
+    if size == 0:   # some writers send an empty string without its NUL
+        return "", start
+    if end > len(data) or data[end - 1] != 0:
+        raise WireError(f"bad CDR string at byte {offset}")
+    return data[start:end - 1].decode("utf-8"), end
+
+
+def _read_doubles(data: bytes, offset: int) -> tuple[FloatArray, int]:
+    offset += -(offset - 4) % 4
+    (count,) = _U32.unpack_from(data, offset)
+    offset += 4
+    if count:
+        offset += -(offset - 4) % 8
+        if offset + 8 * count > len(data):
+            raise WireError(f"float64 sequence of {count} runs past the end ({len(data)} bytes)")
+    return np.frombuffer(data, "<f8", count, offset), offset + 8 * count
+
+
+def decode_joint_state(data: bytes) -> JointStateData:
+    """The fields of the CDR bytes of a ``sensor_msgs/msg/JointState``.
+
+    Raises:
+        WireError: truncated or inconsistent bytes.
+    """
+    if data[:2] != ENCAPSULATION[:2]:
+        return _decode_with_rclpy(data)
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        frame_id, offset = _read_string(data, 12)
+        offset += -(offset - 4) % 4
+        (count,) = _U32.unpack_from(data, offset)
+        offset += 4
+        if count > len(data):
+            raise WireError(f"{count} names cannot fit in {len(data)} bytes")
+        names = []
+        for _ in range(count):
+            name, offset = _read_string(data, offset)
+            names.append(name)
+        position, offset = _read_doubles(data, offset)
+        velocity, offset = _read_doubles(data, offset)
+        effort, offset = _read_doubles(data, offset)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise WireError(f"not a CDR JointState: {exc}") from exc
+    return JointStateData(sec * NS_PER_S + nanosec, frame_id, tuple(names), position, velocity, effort)
+
+
+def _decode_with_rclpy(data: bytes) -> JointStateData:
+    """Other encapsulations (big endian, XCDR2) through rclpy's own deserializer."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    try:
+        msg = deserialize_message(data, JointState)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises several kinds
+        raise WireError(f"not a CDR JointState: {exc}") from exc
+    stamp = msg.header.stamp
+    return JointStateData(int(stamp.sec) * NS_PER_S + int(stamp.nanosec), msg.header.frame_id, tuple(msg.name),
+                          np.array(msg.position, dtype=float), np.array(msg.velocity, dtype=float),
+                          np.array(msg.effort, dtype=float))
