@@ -6,7 +6,7 @@ extra must not be installed).
 """
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = "maglev_guideway"
 
@@ -40,7 +40,11 @@ setup(
         "test": ["pytest>=7", "rosbags>=0.9", "colcon-core", "colcon-ros", "dask[distributed]>=2023.1"],
         "dask": ["dask[distributed]>=2023.1"],
     },
-    zip_safe=True,
+    # The model's inner loops in C (plain CPython buffers, no numpy headers). Optional: where it
+    # cannot be built (no compiler), the numpy twins of maglev_guideway.model.kernels are used.
+    ext_modules=[Extension("maglev_guideway.model._kernels", ["maglev_guideway/model/_kernels.c"],
+                           extra_compile_args=["-O3", "-ffp-contract=off"], optional=True)],
+    zip_safe=False,
     maintainer="maglev_guideway maintainers",
     maintainer_email="maintainers@maglev-guideway.invalid",
     description="Maglev vehicle-guideway co-simulation (Wang et al. 2007 double-deck guideway) for ROS 2",

@@ -95,7 +95,13 @@ def test_chebyshev_load_features_match_closed_forms() -> None:
         hi = np.array([[4.0, 9.0, 30.0], [24.0, 11.5, 24.0]])
         w = np.array([[22400.0, 1000.0, 5.0], [1.0, 2.0, 3.0]])
         cheb = g.load_features(lo, hi, w) @ g.load_input.T
-        exact = g.generalised_forces(lo, hi, w)
+        assert np.array_equal(g.generalised_forces(lo, hi, w), cheb)
+        # The closed-form antiderivatives, edges clipped to the span.
+        basis = g.bases["rail"]
+        lo_c, hi_c = np.clip(lo, 0.0, g.span_length), np.clip(hi, 0.0, g.span_length)
+        ints = basis.integrals(hi_c.ravel()) - basis.integrals(lo_c.ravel())          # (n, 6)
+        exact = np.zeros_like(cheb)
+        exact[:, g.dofs("rail")] = np.einsum("nkp,kp->kn", ints.reshape(basis.count, 2, 3), w)
         # Chebyshev series truncated at 1e-14 of each function's largest coefficient.
         scale = np.max(np.abs(exact), axis=1, keepdims=True)
         assert np.max(np.abs(cheb - exact) / scale) < 1e-12

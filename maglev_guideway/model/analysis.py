@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 import scipy.linalg
@@ -100,16 +101,20 @@ def static_deflection(guideway: LinearGuideway, lo: FloatArray, hi: FloatArray,
     return np.linalg.solve(guideway.K, f)
 
 
-def centred_static_midspan(guideway: LinearGuideway, load_length: float,
-                           force_per_length: float) -> dict[Deck, float]:
+def centred_static_midspan(guideway: LinearGuideway, load_length: float, force_per_length: float,
+                           midspan_rows: Mapping[Deck, FloatArray] | None = None) -> dict[Deck, float]:
     """Static midspan deflection of each deck (m) with the load centred on the span.
 
     This is the maximum static midspan response R_s of Eq. (46) for a symmetric structure.
+    ``midspan_rows``: the rows of ``guideway.deflection_matrix(deck, [L/2])`` (acting on q), if
+    the caller has them already.
     """
     half_span, half_load = 0.5 * guideway.span_length, 0.5 * load_length
     q = static_deflection(guideway, np.array([half_span - half_load]), np.array([half_span + half_load]),
                           np.array([force_per_length]))
-    return {deck: float(guideway.deflection_matrix(deck, [half_span])[0] @ q) for deck in ("bridge", "rail")}
+    rows = midspan_rows if midspan_rows is not None else {
+        deck: guideway.deflection_matrix(deck, [half_span])[0] for deck in ("bridge", "rail")}
+    return {deck: float(np.dot(rows[deck], q)) for deck in ("bridge", "rail")}
 
 
 def impact_factor(dynamic_peak: float | FloatArray, static_peak: float | FloatArray) -> float | FloatArray:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from . import kernels
 from .loads import LoadPatches
 from .structure import FloatArray, LinearGuideway, ModalGuideway
 
@@ -148,11 +149,13 @@ class ExactStepper(Stepper):
     The update is one matrix–vector product x_{k+1} = [Φ | Γ0_l | Γ1_l] @ [x_k; f_k; f_{k+1}],
     with f the generalised forces on the loaded coordinates only. For the modal formulations the
     forces of the patches come from the Chebyshev series of the mode-shape integrals
-    (:mod:`.chebyshev`): one cosine of (edges × terms) and two small products per step.
+    (:mod:`.chebyshev`). Where the compiled kernels are built (:mod:`.kernels`) the whole step —
+    patch edges, features, forces and the update — is one call; otherwise it is one cosine of
+    (edges × terms) and three numpy products. ``compiled=False`` forces the numpy step.
     """
 
     def __init__(self, guideway: LinearGuideway, dt: float,
-                 discretisation: ExactDiscretisation | None = None) -> None:
+                 discretisation: ExactDiscretisation | None = None, compiled: bool = True) -> None:
         n = guideway.M.shape[0]
         b = guideway.load_input
         self._loaded = np.flatnonzero(np.any(b != 0.0, axis=1))
@@ -167,6 +170,11 @@ class ExactStepper(Stepper):
                                                        d.Gamma_force1[:, self._loaded]]))
         self._terms = np.arange(guideway.n_load_features, dtype=float)
         self._chebyshev = isinstance(guideway, ModalGuideway)  # modal: features are Chebyshev images
+        # The compiled step (modal formulations): the update transposed so that its inner loop
+        # runs down contiguous columns; s(t_k), s(t_{k+1}) land in _both.
+        self._kernel = kernels.compiled if (compiled and self._chebyshev) else None
+        self._update_t = np.ascontiguousarray(self._update.T)
+        self._both = np.zeros((2, guideway.n_load_features))
 
     @property
     def q(self) -> FloatArray:  # type: ignore[override]
@@ -191,7 +199,7 @@ class ExactStepper(Stepper):
         self._work[:] = 0.0
 
     def features_across_step(self, loads: LoadPatches) -> FloatArray:
-        if not self._chebyshev:
+        if not self._chebyshev or self._kernel is not None:
             return super().features_across_step(loads)
         # Per-edge scalar work in plain Python (a few patches: cheaper than numpy's per-call
         # overhead), then one cosine over (edges × Chebyshev terms) and one product.
@@ -213,10 +221,26 @@ class ExactStepper(Stepper):
         return weights.dot(t)                                                # (2, N)
 
     def step_features(self, s0: FloatArray, s1: FloatArray) -> None:
+        if self._kernel is not None:
+            self._both[0], self._both[1] = s0, s1
+            self._kernel.advance_state(self._update_t, self._load_rows, self._work, self._both)
+            self._features = self._both[1]
+            self.time += self.dt
+            self.steps += 1
+            return
         np.dot(np.stack((s0, s1)), self._load_rows, out=self._forces)
         self._advance_state(s1)
 
     def step(self, loads: LoadPatches) -> None:
+        if self._kernel is not None:
+            # One call; s(t_{k+1}) stays in _both[1] (overwritten by the next step).
+            self._kernel.exact_step(self._update_t, self._load_rows, self._work, self._both, loads.centre,
+                                    loads.length, loads.force_per_length, loads.speed, self.dt,
+                                    self.guideway.span_length)
+            self._features = self._both[1]
+            self.time += self.dt
+            self.steps += 1
+            return
         if loads.count:
             s = self.features_across_step(loads)
             np.dot(s, self._load_rows, out=self._forces)

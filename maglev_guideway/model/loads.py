@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+_NUMBERS = (float, int)
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,11 @@ class LoadPatches:
     def of(cls, centre: ArrayLike, length: ArrayLike, force_per_length: ArrayLike,
            speed: ArrayLike = 0.0) -> "LoadPatches":
         """Build from scalars or arrays (broadcast to a common length)."""
+        if (type(centre) in _NUMBERS and type(length) in _NUMBERS and type(force_per_length) in _NUMBERS
+                and type(speed) in _NUMBERS):
+            # One patch from plain numbers (a real-time step): one small array, four slices of it.
+            a = np.array((centre, length, force_per_length, speed), dtype=float)
+            return cls(a[0:1], a[1:2], a[2:3], a[3:4])
         arrays = [np.asarray(a, dtype=float).reshape(-1) for a in (centre, length, force_per_length, speed)]
         size = max(a.size for a in arrays)
         if any(a.size != size for a in arrays):

@@ -17,11 +17,13 @@ physical recurrence instead.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from . import kernels
 from .integrators import ExactDiscretisation, state_matrix
 from .structure import FloatArray, LinearGuideway
 
@@ -31,6 +33,8 @@ ComplexArray = NDArray[np.complex128]
 MAX_EIGENVECTOR_CONDITION = 1e8
 #: Block length of the blocked scan (time steps); a segment is BLOCK² steps.
 BLOCK = 32
+#: Modal states (complex) held at once by the compiled scan: runs are processed in chunks.
+STATES_PER_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -39,8 +43,8 @@ class ModalBasis:
 
     Attributes:
         eigenvalues: the propagated eigenvalues λ_j of A (Im λ ≥ 0), complex (m,) (1/s).
-        load_real: [Re b; Im b]ᵀ for b = rows of V⁻¹ B_q of those eigenvalues, (n_dof, 2m),
-            contiguous for BLAS: (f @ load_real) gives the real and imaginary parts of b·f.
+        load_real: b = rows of V⁻¹ B_q of those eigenvalues as real columns, Re b_j and Im b_j
+            interleaved, (n_dof, 2m): (f @ load_real) is b·f with complex128 memory layout.
         outputs: weighted output rows w_j (C_y V)_{:, j}, complex (n_out, m),
             w_j = 2 for complex λ_j, 1 for real, so that y = Re(outputs @ z).
     """
@@ -79,14 +83,23 @@ class ModalBasis:
             keep = upper | is_real
             weight = np.where(is_real, 1.0, 2.0)[keep]
         b = load[keep]
-        load_real = np.ascontiguousarray(np.concatenate([b.real, b.imag], axis=0).T)
+        load_real = np.empty((n, 2 * b.shape[0]))
+        load_real[:, 0::2] = b.real.T
+        load_real[:, 1::2] = b.imag.T
         return cls(lam[keep], load_real, out[:, keep] * weight[None, :])
 
     def modal_forces(self, forces: FloatArray) -> ComplexArray:
-        """b·f for generalised forces f (N), shape (..., n_dof) → (..., m) complex."""
-        both = np.asarray(forces, dtype=float) @ self.load_real
-        m = self.size
-        return both[..., :m] + 1j * both[..., m:]
+        """b·f for generalised forces f (N), shape (..., n_dof) → (..., m) complex.
+
+        Coordinates with no force anywhere in ``forces`` (the unloaded deck) are skipped.
+        """
+        f = np.asarray(forces, dtype=float)
+        used = np.flatnonzero(f.reshape(-1, f.shape[-1]).any(axis=0))
+        if used.size < f.shape[-1]:
+            f, rows = f[..., used], self.load_real[used]
+        else:
+            rows = self.load_real
+        return np.ascontiguousarray(f @ rows).view(np.complex128)
 
     def discretise(self, dt: FloatArray) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
         """Poles e^{λh} and first-order-hold weights (Γa − Γb, Γb) per run, each (B, m).
@@ -104,20 +117,59 @@ class ModalBasis:
         return em1 + 1.0, h * (ga - gb), h * gb
 
 
-def modal_scan(poles: ComplexArray, inputs: ComplexArray, total_steps: int, outputs: ComplexArray,
-               block: int = BLOCK) -> FloatArray:
-    """Outputs of z_{k+1} = p z_k + u_k from z_0 = 0, k = 0..T−1, for every run and mode.
+def modal_scan(poles: ComplexArray, forces: ComplexArray, hold: tuple[ComplexArray, ComplexArray],
+               total_steps: int, outputs: ComplexArray, compiled: bool = True) -> FloatArray:
+    """Outputs of z_{k+1} = p z_k + u_k from z_0 = 0, k = 0..T−1, for every run and mode, with the
+    first-order hold of the modal forces u_k = h0 g_k + h1 g_{k+1}.
 
     Args:
         poles: p, shape (B, m), one set per run.
-        inputs: u_k, shape (B, K, m) with K ≤ T (u_k = 0 for k ≥ K).
+        forces: modal forces g_k = b·f_k, shape (B, K, m) (g_k = 0 for k ≥ K).
+        hold: the weights (h0, h1) = (Γa − Γb, Γb) of :meth:`ModalBasis.discretise`, each (B, m).
         total_steps: T.
         outputs: W, complex (n_out, m); y_k = Re(W z_k).
-        block: block length b; time is processed in segments of b² steps.
+        compiled: use the compiled recurrence where it is built (:mod:`.kernels`), else
+            :func:`blocked_scan` on u.
 
     Returns:
         y, shape (B, n_out, T+1) (time last, for fast reductions), y_0 = 0.
+    """
+    h0, h1 = hold
+    if kernels.compiled is not None and compiled:
+        y = np.empty((poles.shape[0], outputs.shape[0], total_steps + 1))
+        y[:, :, 0] = 0.0
+        state = np.zeros(poles.shape, dtype=np.complex128)
+        _compiled_outputs(poles, (h0, h1), forces, outputs, state, y, 0, total_steps)
+        return y
+    u = h0[:, None, :] * forces
+    u[:, :-1] += h1[:, None, :] * forces[:, 1:]
+    return blocked_scan(poles, u[:, :total_steps], total_steps, outputs)
 
+
+def _compiled_outputs(poles: ComplexArray, hold: tuple[ComplexArray, ComplexArray], forces: ComplexArray,
+                      outputs: ComplexArray, state: ComplexArray, y: FloatArray, first: int, steps: int) -> None:
+    """Advance ``state`` (B, m) by ``steps`` steps from step ``first`` under modal forces
+    g_first, g_first+1, … (``forces`` (B, K, m), zero past K) and write y[:, :, first+1 … first+steps]
+    (the compiled kernel; ``y`` C-contiguous (B, n_out, T+1))."""
+    as_complex = lambda a: np.ascontiguousarray(a, dtype=np.complex128)  # noqa: E731
+    assert kernels.compiled is not None
+    kernels.compiled.modal_outputs(as_complex(poles), as_complex(hold[0]), as_complex(hold[1]), as_complex(forces),
+                                   as_complex(outputs), state, y, int(first), int(steps))
+
+
+def _real_output_rows(outputs: ComplexArray) -> FloatArray:
+    """[Re W; −Im W] interleaved, (2m, n_out): Re(W z) = z.view(float64) @ these rows."""
+    w_real = np.empty((2 * outputs.shape[1], outputs.shape[0]))
+    w_real[0::2] = outputs.real.T
+    w_real[1::2] = -outputs.imag.T
+    return w_real
+
+
+def blocked_scan(poles: ComplexArray, inputs: ComplexArray, total_steps: int, outputs: ComplexArray,
+                 block: int = BLOCK) -> FloatArray:
+    """:func:`modal_scan` in numpy, for where the compiled kernels are not built.
+
+    ``block``: block length b; time is processed in segments of b² steps.
     A segment with inputs is a blocked scan, laid out (i, j, run, mode) for the time
     k0 + j b + i + 1: every block of b steps is run from a zero state (b vectorised steps over
     all blocks), the block-start states are carried across the segment (b steps), and
@@ -128,9 +180,7 @@ def modal_scan(poles: ComplexArray, inputs: ComplexArray, total_steps: int, outp
     n_out = outputs.shape[0]
     segment = block * block
     y = np.zeros((n_runs, n_out, total_steps + 1))
-    w_real = np.empty((2 * m, n_out))          # Re(W z) = [Re z, Im z] · [Re W; −Im W], interleaved
-    w_real[0::2] = outputs.real.T
-    w_real[1::2] = -outputs.imag.T
+    w_real = _real_output_rows(outputs)
     log_p = np.log(poles)                                                          # λh (B, m)
     pw = np.exp(np.arange(1, block + 1, dtype=float)[:, None, None] * log_p[None])  # p^{i+1}, (b, B, m)
     pow_b = pw[-1]
@@ -194,27 +244,59 @@ def sequential_response(guideway: LinearGuideway, dt: float, forces: FloatArray,
     return y
 
 
-def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray, outputs: FloatArray,
-                   basis: "ModalBasis | None" = None) -> FloatArray:
-    """Outputs y_k = outputs @ x_k for k = 0..T of one run from rest under forces f_0..f_T.
+#: Time steps per piece of a streamed response: the load features, forces and modal forces of a
+#: piece stay small (≈0.1 MB), so they are reused memory, warm in cache, not fresh pages.
+PIECE = 512
+
+#: Generalised forces f_k0 … f_{k1−1} (N) of a load history, shape (k1 − k0, n_dof).
+ForceHistory = Callable[[int, int], FloatArray]
+
+
+def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | ForceHistory, outputs: FloatArray,
+                   basis: "ModalBasis | None" = None, steps: int | None = None,
+                   discrete: tuple[ComplexArray, ComplexArray, ComplexArray] | None = None,
+                   force_rows: int | None = None) -> FloatArray:
+    """Outputs y_k = outputs @ x_k for k = 0..T of one run from rest under forces f_0..f_{K−1}.
 
     Args:
         guideway: the structure.
         dt: time step h (s).
-        forces: generalised forces (N), shape (T+1, n_dof).
+        forces: generalised forces (N), shape (K, n_dof), f_k = 0 for k ≥ K; or a
+            :data:`ForceHistory` of K = ``force_rows`` rows, asked for piece by piece.
         outputs: output rows acting on x = [q; q̇], shape (n_out, 2 n_dof).
         basis: the structure's :class:`ModalBasis` for these outputs, if already built.
+        steps: T (default K − 1).
+        discrete: ``basis.discretise([dt])``, if already computed.
+        force_rows: K, for a callable ``forces``.
 
     Returns:
         y, shape (T+1, n_out).
     """
+    if callable(forces):
+        if force_rows is None:
+            raise ValueError("exact_response: force_rows is needed with a force history")
+        history, rows = forces, int(force_rows)
+    else:
+        f = np.asarray(forces, dtype=float)
+        history, rows = (lambda k0, k1: f[k0:k1]), f.shape[0]
+    steps = rows - 1 if steps is None else int(steps)
     basis = basis if basis is not None else ModalBasis.of(guideway, outputs)
     if basis is None:
-        return sequential_response(guideway, dt, forces, outputs)
-    f = np.asarray(forces, dtype=float)
-    loaded = np.flatnonzero(np.any(f != 0.0, axis=1))
-    last = int(loaded[-1]) + 2 if loaded.size else 1          # inputs u_k vanish from here on
-    poles, w0, w1 = basis.discretise(np.array([float(dt)]))
-    g = basis.modal_forces(f[: min(last, f.shape[0])])
-    u = w0[0] * g[:-1] + w1[0] * g[1:]
-    return modal_scan(poles, u[None], f.shape[0] - 1, basis.outputs)[0].T
+        full = np.zeros((steps + 1, guideway.M.shape[0]))
+        full[: min(rows, steps + 1)] = history(0, min(rows, steps + 1))
+        return sequential_response(guideway, dt, full, outputs)
+    poles, h0, h1 = discrete if discrete is not None else basis.discretise(np.array([float(dt)]))
+    driven = min(rows, steps)                       # steps with a force at their start
+    if kernels.compiled is None:
+        g = basis.modal_forces(history(0, min(rows, steps + 1)))
+        return modal_scan(poles, g[None], (h0, h1), steps, basis.outputs)[0].T
+    y = np.empty((1, basis.outputs.shape[0], steps + 1))
+    y[:, :, 0] = 0.0
+    state = np.zeros(poles.shape, dtype=np.complex128)
+    k0 = 0
+    while k0 < steps:
+        k1 = min(k0 + PIECE, steps) if k0 < driven else steps
+        g = basis.modal_forces(history(k0, min(rows, k1 + 1))) if k0 < driven else np.zeros((0, basis.size), complex)
+        _compiled_outputs(poles, (h0, h1), g[None], basis.outputs, state, y, k0, k1 - k0)
+        k0 = k1
+    return y[0].T

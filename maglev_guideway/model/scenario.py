@@ -42,6 +42,12 @@ def run_steps(params: GuidewayParameters) -> int:
     return int(math.ceil(duration / params.dt - 1e-9))
 
 
+def loaded_steps(params: GuidewayParameters) -> int:
+    """The first step k at which the whole load has left the span (v t_k ≥ L + L_v)."""
+    load = params.load
+    return int(math.ceil((params.span_length + load.length) / (load.speed * params.dt) - 1e-9))
+
+
 @dataclass
 class ScenarioResult:
     """Time histories and summary of one moving-load run.
@@ -85,13 +91,20 @@ def simulate(params: GuidewayParameters, guideway: LinearGuideway | None = None)
     check_integrable(guideway)
     steps = run_steps(params)
     t = np.arange(steps + 1) * params.dt
-    lo, hi = paper_patch_edges(t, params.load.length, params.load.speed)
-    w = np.full_like(lo, params.load.force_per_length)
     names, outputs = midspan_outputs(guideway)
     if params.integrator == "exact":
         basis = ModalBasis.of(guideway, outputs)
+        discrete = basis.discretise(np.array([params.dt])) if basis is not None else None
         setup = time.perf_counter() - wall0
-        y = exact_response(guideway, params.dt, guideway.generalised_forces(lo, hi, w), outputs, basis)
+        load = params.load
+
+        def forces(k0: int, k1: int) -> FloatArray:
+            lo, hi = paper_patch_edges(t[k0:k1], load.length, load.speed)
+            return guideway.generalised_forces(lo, hi, np.full_like(lo, load.force_per_length))
+
+        # Forces while the load touches the span (the rear leaves it at vt = L + L_v); zero after.
+        y = exact_response(guideway, params.dt, forces, outputs, basis, steps=steps, discrete=discrete,
+                           force_rows=min(steps, loaded_steps(params)) + 1)
     else:
         stepper = make_stepper(guideway, params.integrator, params.dt, params.wilson_theta)
         setup = time.perf_counter() - wall0
@@ -105,14 +118,20 @@ def simulate(params: GuidewayParameters, guideway: LinearGuideway | None = None)
     histories = {name: y[:, i] for i, name in enumerate(names)}
     front = params.load.speed * t
     result = ScenarioResult(t, front, histories, params.span_length)
-    result.summary = summarise(params, guideway, result, setup, time.perf_counter() - wall0)
+    n = guideway.M.shape[0]
+    midspan_rows = {deck: outputs[names.index(f"{deck}_mid"), :n] for deck in ("bridge", "rail")}
+    static = centred_static_midspan(guideway, params.load.length, params.load.force_per_length, midspan_rows)
+    result.summary = summarise(params, guideway, result, setup, time.perf_counter() - wall0, static)
     return result
 
 
 def summarise(params: GuidewayParameters, guideway: LinearGuideway, result: ScenarioResult,
-              setup_time: float, wall_time: float) -> dict[str, Any]:
-    """Peaks (downward), where they occur (front position vt/L), static values and Eq. (46)."""
-    static = centred_static_midspan(guideway, params.load.length, params.load.force_per_length)
+              setup_time: float, wall_time: float, static: dict[str, float] | None = None) -> dict[str, Any]:
+    """Peaks (downward), where they occur (front position vt/L), static values and Eq. (46).
+
+    ``static``: the centred static midspan deflections, if already computed."""
+    if static is None:
+        static = centred_static_midspan(guideway, params.load.length, params.load.force_per_length)
     out: dict[str, Any] = {"formulation": guideway.formulation, "integrator": params.integrator}
     for deck in ("bridge", "rail"):
         h = result.histories[f"{deck}_mid"]

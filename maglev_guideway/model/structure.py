@@ -19,7 +19,8 @@ from typing import Callable, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .chebyshev import ChebyshevFamily, chebyshev_polynomials, clip_to, fit_chebyshev
+from .chebyshev import ChebyshevFamily, clip_to, fit_chebyshev
+from .kernels import patch_features
 
 FloatArray = NDArray[np.float64]
 Deck = Literal["bridge", "rail"]
@@ -122,6 +123,8 @@ class ModalGuideway:
         b = np.zeros((self.n_dof, series.degree))
         b[self.dofs(self.loaded_deck), :] = series.coefficients
         self.load_input = b
+        self._loaded_dofs = self.dofs(self.loaded_deck)
+        self._loaded_input = np.ascontiguousarray(series.coefficients.T)     # (n_features, n_loaded)
 
     @property
     def n_dof(self) -> int:
@@ -156,50 +159,35 @@ class ModalGuideway:
         With f = load_input @ s this is f_n = Σ_p w_p ∫_{lo_p}^{hi_p} φ_n dx (Eq. 12 generalised
         to any number of patches partly on or off the span).
         """
-        w = np.asarray(force_per_length, dtype=float)
-        unit = self.unit_patch_features(lo, hi)
-        return np.einsum("...p,...pj->...j", np.broadcast_to(w, unit.shape[:-1]), unit)
+        arrays = [np.asarray(a, dtype=float) for a in (lo, hi, force_per_length)]
+        shape = arrays[0].shape
+        if not (shape and arrays[1].shape == shape and arrays[2].shape == shape):
+            shape = np.broadcast_shapes(*(a.shape for a in arrays)) or (1,)
+            arrays = [np.broadcast_to(a, shape) for a in arrays]
+        rows = (-1, shape[-1])
+        s = patch_features(*(a.reshape(rows) for a in arrays), self.span_length, self.n_load_features)
+        return s.reshape(shape[:-1] + (self.n_load_features,))
 
     def unit_patch_features(self, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
         """T(hi) − T(lo) of each patch clipped to [0, L]: the features of a unit load (1 N/m),
         one row per patch, shape lo.shape + (n_load_features,). ``load_input`` @ a row is the
         vector of ∫ φ_n over the patch, so a row divided by the patch length also reads the mean
         deflection over it (virtual work)."""
-        lo_c, hi_c = clip_patches(lo, hi, self.span_length)
-        edges = chebyshev_polynomials(np.stack([hi_c, lo_c]), self.span_length, self.n_load_features)
-        return edges[0] - edges[1]
+        return self.load_features(np.asarray(lo, dtype=float)[..., None], np.asarray(hi, dtype=float)[..., None], 1.0)
 
     def generalised_forces(self, lo: ArrayLike, hi: ArrayLike, force_per_length: ArrayLike) -> FloatArray:
-        """f_n = Σ_p w_p ∫_{lo_p}^{hi_p} φ_n dx (N) by the closed-form integrals (Eq. 12).
+        """f_n = Σ_p w_p ∫_{lo_p}^{hi_p} φ_n dx (N) of uniform patches (Eq. 12 generalised).
 
         lo, hi: patch edges, any leading shape, last axis over patches; returns
-        lo.shape[:-1] + (n_dof,). Used for offline runs, where it is cheaper than the
-        Chebyshev features of the real-time stepper.
+        lo.shape[:-1] + (n_dof,). Evaluated as ``load_input`` @ :meth:`load_features` on the
+        loaded deck's coordinates: the Chebyshev series of the closed-form antiderivatives, equal
+        to them to ≈1e-14 of each mode's largest value (tests check 1e-12), and the same
+        arithmetic as the real-time stepper's.
         """
-        lo_c, hi_c = clip_patches(np.atleast_1d(lo), np.atleast_1d(hi), self.span_length)
-        w = np.broadcast_to(np.asarray(force_per_length, dtype=float), lo_c.shape)
-        basis = self.bases[self.loaded_deck]
-        lead = lo_c.shape[:-1]
-        width = lo_c.shape[-1]
-        ints = self._integrals_at(basis, hi_c.ravel()) - self._integrals_at(basis, lo_c.ravel())
-        loaded = np.einsum("ntp,tp->tn", ints.reshape(basis.count, -1, width), w.reshape(-1, width))
-        f = np.zeros((loaded.shape[0], self.n_dof))
-        f[:, self.dofs(self.loaded_deck)] = loaded
-        return f.reshape(lead + (self.n_dof,))
-
-    def _integrals_at(self, basis: DeckBasis, x: FloatArray) -> FloatArray:
-        """Φ(x) for points clipped to [0, L]: the closed form only where 0 < x < L (Φ(0) = 0).
-
-        Patch edges sit at the span ends for most of a crossing, so this skips most of the
-        transcendental work of an offline run.
-        """
-        out = np.zeros((basis.count, x.size))
-        inside = (x > 0.0) & (x < self.span_length)
-        out[:, inside] = basis.integrals(x[inside])
-        at_end = x >= self.span_length
-        if np.any(at_end):
-            out[:, at_end] = basis.integrals(np.array([self.span_length]))
-        return out
+        s = self.load_features(lo, hi, force_per_length)
+        f = np.zeros(s.shape[:-1] + (self.n_dof,))
+        f[..., self._loaded_dofs] = s @ self._loaded_input
+        return f
 
     def deflection_matrix(self, deck: Deck, x: ArrayLike) -> FloatArray:
         """Y with z_deck(x) = Y @ q (m); x outside [0, L] reads the end value."""

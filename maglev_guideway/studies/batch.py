@@ -186,7 +186,7 @@ def run_batch(params: GuidewayParameters, speeds: FloatArray, positions: FloatAr
     else:
         basis = st.basis
         poles, w0, w1 = basis.discretise(dt)
-        u = np.zeros((speeds.size, n_active, basis.size), dtype=complex)
+        g_all = np.zeros((speeds.size, n_active + 1, basis.size), dtype=complex)
         shared: dict[int, ComplexArray] = {}
         for b in range(speeds.size):
             k_b = int(active[b])
@@ -200,8 +200,8 @@ def run_batch(params: GuidewayParameters, speeds: FloatArray, positions: FloatAr
                 t = np.arange(k_b + 1) * dt[b]
                 lo, hi = paper_patch_edges(t, load.length, float(speeds[b]))
                 g = basis.modal_forces(st.guideway.generalised_forces(lo, hi, np.full_like(lo, load.force_per_length)))
-            u[b, :k_b] = w0[b] * g[:-1] + w1[b] * g[1:]
-        y = modal_scan(poles, u, total, basis.outputs)
+            g_all[b, :k_b + 1] = g
+        y = modal_scan(poles, g_all, (w0, w1), total, basis.outputs)
     return _collect(speeds, dt, steps, positions, length, y, keep_histories)
 
 
