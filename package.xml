@@ -10,6 +10,9 @@
   <maintainer email="maintainers@maglev-guideway.invalid">maglev_guideway maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- The optional C extension of the model's inner loops (setup.py ext_modules). -->
+  <build_depend>python3-dev</build_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

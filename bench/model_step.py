@@ -12,7 +12,9 @@ real time. Figures are medians of repeated timings (the machine is shared and no
 
 Usage: python bench/model_step.py [--json] [--repeats N]
 ``--json`` prints one last line for 10 modes:
-{"exact_us_per_step", "matvec_floor_us_per_step", "wilson_us_per_step", "solve_ivp_us_per_step"}.
+{"exact_us_per_step", "matvec_floor_us_per_step", "wilson_us_per_step", "solve_ivp_us_per_step",
+ "simulate_setup_ms", "simulate_integration_ms", "simulate_faster_than_real_time", "kernels"}.
+``MAGLEV_GUIDEWAY_KERNELS=numpy`` measures the numpy twins of the compiled kernels instead.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from typing import Callable
 import numpy as np
 import scipy.integrate
 
-from maglev_guideway.model import (ExactStepper, LoadPatches, WilsonTheta, build_guideway, load_config,
+from maglev_guideway.model import (ExactStepper, LoadPatches, WilsonTheta, build_guideway, kernels, load_config,
                                    simulate)
 
 
@@ -101,9 +103,10 @@ def measure(modes: int, repeats: int) -> dict[str, float]:
 
 
 def measure_simulate(repeats: int) -> dict[str, float]:
-    """Setup and integration time of the offline paper case (medians)."""
+    """Setup and integration time of the offline paper case (medians of 10 × ``repeats`` runs:
+    one run is a few ms)."""
     params = load_config()
-    runs = [simulate(params).summary for _ in range(repeats)]
+    runs = [simulate(params).summary for _ in range(10 * repeats)]
     setup = statistics.median(r["setup_time_s"] for r in runs)
     integration = statistics.median(r["wall_time_s"] - r["setup_time_s"] for r in runs)
     return {"setup_ms": 1e3 * setup, "integration_ms": 1e3 * integration,
@@ -115,6 +118,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print a final JSON line for 10 modes")
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
+    print(f"model kernels: {'compiled' if kernels.compiled is not None else 'numpy (C extension not built)'}")
     results = {modes: measure(modes, args.repeats) for modes in (10, 50)}
     print(f"{'modes':>5} {'state':>5} {'exact':>9} {'matvec':>9} {'ratio':>6} {'wilson':>9} {'solve_ivp':>11} "
           f"{'ivp/exact':>9}   (µs per step, medians)")
@@ -128,8 +132,11 @@ def main() -> None:
           f"{sim['integration_ms']:.2f} ms = {sim['faster_than_real_time']:.0f}x faster than real time")
     if args.json:
         r = results[10]
-        print(json.dumps({k: r[k] for k in ("exact_us_per_step", "matvec_floor_us_per_step", "wilson_us_per_step",
-                                           "solve_ivp_us_per_step")}))
+        print(json.dumps({**{k: r[k] for k in ("exact_us_per_step", "matvec_floor_us_per_step", "wilson_us_per_step",
+                                              "solve_ivp_us_per_step")},
+                          "simulate_setup_ms": sim["setup_ms"], "simulate_integration_ms": sim["integration_ms"],
+                          "simulate_faster_than_real_time": sim["faster_than_real_time"],
+                          "kernels": "compiled" if kernels.compiled is not None else "numpy"}))
 
 
 if __name__ == "__main__":

@@ -148,7 +148,11 @@ def test_streamed_response_equals_whole_and_sequential() -> None:
     padded[:rows] = f
     sequential = sequential_response(g, params.dt, padded, outputs)
     scale = np.max(np.abs(sequential), axis=0)
+    s = g.load_features(lo, hi, np.full_like(lo, 22400.0))
+    from_features = exact_response(g, params.dt, lambda k0, k1: s[k0:k1], outputs, basis, steps=steps,
+                                   force_rows=rows, inputs="features")
     assert np.array_equal(whole, pieces)
+    assert np.max(np.abs(from_features - whole) / scale) <= 1e-12     # same forces, another product order
     assert np.max(np.abs(whole - sequential) / scale) <= 1e-9
     with pytest.raises(ValueError, match="force_rows"):
         exact_response(g, params.dt, lambda k0, k1: f[k0:k1], outputs, basis, steps=steps)

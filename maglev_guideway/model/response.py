@@ -17,7 +17,7 @@ physical recurrence instead.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import scipy.linalg
@@ -47,11 +47,14 @@ class ModalBasis:
             interleaved, (n_dof, 2m): (f @ load_real) is b·f with complex128 memory layout.
         outputs: weighted output rows w_j (C_y V)_{:, j}, complex (n_out, m),
             w_j = 2 for complex λ_j, 1 for real, so that y = Re(outputs @ z).
+        feature_real: ``load_input``ᵀ @ load_real, (n_features, 2m): the same for load features s
+            (f = load_input @ s), without forming f.
     """
 
     eigenvalues: ComplexArray
     load_real: FloatArray
     outputs: ComplexArray
+    feature_real: FloatArray
 
     @property
     def size(self) -> int:
@@ -86,7 +89,8 @@ class ModalBasis:
         load_real = np.empty((n, 2 * b.shape[0]))
         load_real[:, 0::2] = b.real.T
         load_real[:, 1::2] = b.imag.T
-        return cls(lam[keep], load_real, out[:, keep] * weight[None, :])
+        feature_real = np.ascontiguousarray(guideway.load_input.T @ load_real)
+        return cls(lam[keep], load_real, out[:, keep] * weight[None, :], feature_real)
 
     def modal_forces(self, forces: FloatArray) -> ComplexArray:
         """b·f for generalised forces f (N), shape (..., n_dof) → (..., m) complex.
@@ -100,6 +104,10 @@ class ModalBasis:
         else:
             rows = self.load_real
         return np.ascontiguousarray(f @ rows).view(np.complex128)
+
+    def modal_feature_forces(self, features: FloatArray) -> ComplexArray:
+        """b·f for the forces f = load_input @ s of load features s, shape (..., n_features) → (..., m)."""
+        return np.ascontiguousarray(np.asarray(features, dtype=float) @ self.feature_real).view(np.complex128)
 
     def discretise(self, dt: FloatArray) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
         """Poles e^{λh} and first-order-hold weights (Γa − Γb, Γb) per run, each (B, m).
@@ -248,14 +256,15 @@ def sequential_response(guideway: LinearGuideway, dt: float, forces: FloatArray,
 #: piece stay small (≈0.1 MB), so they are reused memory, warm in cache, not fresh pages.
 PIECE = 512
 
-#: Generalised forces f_k0 … f_{k1−1} (N) of a load history, shape (k1 − k0, n_dof).
+#: Rows k0 … k1−1 of a load history: generalised forces (N), shape (k1 − k0, n_dof), or load
+#: features (``inputs="features"``), shape (k1 − k0, n_features).
 ForceHistory = Callable[[int, int], FloatArray]
 
 
 def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | ForceHistory, outputs: FloatArray,
                    basis: "ModalBasis | None" = None, steps: int | None = None,
                    discrete: tuple[ComplexArray, ComplexArray, ComplexArray] | None = None,
-                   force_rows: int | None = None) -> FloatArray:
+                   force_rows: int | None = None, inputs: Literal["forces", "features"] = "forces") -> FloatArray:
     """Outputs y_k = outputs @ x_k for k = 0..T of one run from rest under forces f_0..f_{K−1}.
 
     Args:
@@ -268,6 +277,7 @@ def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | For
         steps: T (default K − 1).
         discrete: ``basis.discretise([dt])``, if already computed.
         force_rows: K, for a callable ``forces``.
+        inputs: ``"features"`` if ``forces`` holds load features s (f = load_input @ s).
 
     Returns:
         y, shape (T+1, n_out).
@@ -279,16 +289,21 @@ def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | For
     else:
         f = np.asarray(forces, dtype=float)
         history, rows = (lambda k0, k1: f[k0:k1]), f.shape[0]
+    if inputs == "features":
+        feature_history = history
+        history = lambda k0, k1: feature_history(k0, k1) @ guideway.load_input.T  # noqa: E731
     steps = rows - 1 if steps is None else int(steps)
     basis = basis if basis is not None else ModalBasis.of(guideway, outputs)
     if basis is None:
         full = np.zeros((steps + 1, guideway.M.shape[0]))
         full[: min(rows, steps + 1)] = history(0, min(rows, steps + 1))
         return sequential_response(guideway, dt, full, outputs)
+    modal = basis.modal_feature_forces if inputs == "features" else basis.modal_forces
+    source = feature_history if inputs == "features" else history
     poles, h0, h1 = discrete if discrete is not None else basis.discretise(np.array([float(dt)]))
     driven = min(rows, steps)                       # steps with a force at their start
     if kernels.compiled is None:
-        g = basis.modal_forces(history(0, min(rows, steps + 1)))
+        g = modal(source(0, min(rows, steps + 1)))
         return modal_scan(poles, g[None], (h0, h1), steps, basis.outputs)[0].T
     y = np.empty((1, basis.outputs.shape[0], steps + 1))
     y[:, :, 0] = 0.0
@@ -296,7 +311,7 @@ def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | For
     k0 = 0
     while k0 < steps:
         k1 = min(k0 + PIECE, steps) if k0 < driven else steps
-        g = basis.modal_forces(history(k0, min(rows, k1 + 1))) if k0 < driven else np.zeros((0, basis.size), complex)
+        g = modal(source(k0, min(rows, k1 + 1))) if k0 < driven else np.zeros((0, basis.size), complex)
         _compiled_outputs(poles, (h0, h1), g[None], basis.outputs, state, y, k0, k1 - k0)
         k0 = k1
     return y[0].T

@@ -98,13 +98,13 @@ def simulate(params: GuidewayParameters, guideway: LinearGuideway | None = None)
         setup = time.perf_counter() - wall0
         load = params.load
 
-        def forces(k0: int, k1: int) -> FloatArray:
+        def features(k0: int, k1: int) -> FloatArray:
             lo, hi = paper_patch_edges(t[k0:k1], load.length, load.speed)
-            return guideway.generalised_forces(lo, hi, np.full_like(lo, load.force_per_length))
+            return guideway.load_features(lo, hi, np.full_like(lo, load.force_per_length))
 
-        # Forces while the load touches the span (the rear leaves it at vt = L + L_v); zero after.
-        y = exact_response(guideway, params.dt, forces, outputs, basis, steps=steps, discrete=discrete,
-                           force_rows=min(steps, loaded_steps(params)) + 1)
+        # The load while it touches the span (the rear leaves it at vt = L + L_v); zero after.
+        y = exact_response(guideway, params.dt, features, outputs, basis, steps=steps, discrete=discrete,
+                           force_rows=min(steps, loaded_steps(params)) + 1, inputs="features")
     else:
         stepper = make_stepper(guideway, params.integrator, params.dt, params.wilson_theta)
         setup = time.perf_counter() - wall0
