@@ -82,29 +82,22 @@ def validate_loads(names: Sequence[str], position: Sequence[float], velocity: Se
     if sizes != (n, n, n):
         return None, "length_mismatch", (f"array lengths differ: name {n}, position {sizes[0]}, "
                                          f"velocity {sizes[1]}, effort {sizes[2]}")
-    if not all(names) or not all(name.strip() for name in names):
-        i = next(k for k, name in enumerate(names) if not name or not name.strip())
+    if not all(map(str.strip, names)):
+        i = next(k for k, name in enumerate(names) if not name.strip())
         return None, "empty_name", f"name[{i}] is empty"
     if n > 1 and len(set(names)) != n:
         seen: set[str] = set()
         dup = next(x for x in names if x in seen or seen.add(x))  # type: ignore[func-returns-value]
         return None, "duplicate_name", f"magnet name {dup!r} appears more than once"
-    data = np.empty((3, n))
-    data[0], data[1], data[2] = position, velocity, effort
-    if not np.isfinite(data).all():
-        row, i = (int(a[0]) for a in np.nonzero(~np.isfinite(data)))
-        label = ("position", "velocity", "effort")[row]
-        return None, "non_finite", f"{label}[{i}] = {float(data[row, i])!r} is not finite"
-    x, v, f = data
+    data = np.array((position, velocity, effort), dtype=float).reshape(3, n)
     if n:
-        peaks = np.abs(data).max(axis=1)
-        checks = (("position_limit", "position", 0, limits.max_position, "m", "limits.max_position"),
-                  ("speed_limit", "velocity", 1, limits.max_speed, "m/s", "limits.max_speed"),
-                  ("force_limit", "effort", 2, limits.max_force, "N", "limits.max_force"))
-        for reason, label, row, bound, unit, key in checks:
-            if peaks[row] > bound:
-                i = int(np.argmax(np.abs(data[row])))
-                return None, reason, f"|{label}[{i}]| = {abs(data[row, i]):g} {unit} > {key} = {bound:g} {unit}"
+        # One pass for the common case: NaN propagates through max and fails every bound, as
+        # does inf; only then find out which check failed, in the order of REJECT_REASONS.
+        peaks = np.abs(data).max(axis=1).tolist()
+        if not (peaks[0] <= limits.max_position and peaks[1] <= limits.max_speed
+                and peaks[2] <= limits.max_force):
+            return (None, *_out_of_range(data, limits))
+    x, v, f = data
     return MagnetSet(tuple(names), x, v, f), "", ""
 
 
@@ -158,6 +151,22 @@ class RailSeries:
         coefficients = (self.state_map @ np.concatenate((q, qdot))).reshape(3, self.degree)
         values = chebyshev_polynomials(x, self.span, self.degree) @ coefficients.T
         return values[..., 0], values[..., 1], values[..., 2]
+
+
+def _out_of_range(data: FloatArray, limits: Limits) -> tuple[str, str]:
+    """(reason, text) for loads (rows position, velocity, effort) that are not finite or beyond a limit."""
+    if not np.isfinite(data).all():
+        row, i = (int(a[0]) for a in np.nonzero(~np.isfinite(data)))
+        label = ("position", "velocity", "effort")[row]
+        return "non_finite", f"{label}[{i}] = {float(data[row, i])!r} is not finite"
+    checks = (("position_limit", "position", 0, limits.max_position, "m", "limits.max_position"),
+              ("speed_limit", "velocity", 1, limits.max_speed, "m/s", "limits.max_speed"),
+              ("force_limit", "effort", 2, limits.max_force, "N", "limits.max_force"))
+    for reason, label, row, bound, unit, key in checks:
+        i = int(np.argmax(np.abs(data[row])))
+        if abs(data[row, i]) > bound:
+            return reason, f"|{label}[{i}]| = {abs(data[row, i]):g} {unit} > {key} = {bound:g} {unit}"
+    raise AssertionError("loads within every limit were reported out of range")
 
 
 class GuidewaySim:

@@ -60,7 +60,7 @@ from .common import (CLOCK_QOS, DIAGNOSTICS_QOS, LOADS_QOS, PROFILE_QOS, SERIES_
                      run_node)
 from .guideway_core import NO_MAGNETS, REJECT_REASONS, GuidewaySim, Limits, MagnetSet, validate_loads
 from .params import NodeParam, declare, model_params
-from .wire import JointStateEncoder, decode_joint_state, encode_clock
+from .wire import JointStateDecoder, JointStateEncoder, encode_clock
 
 NODE_NAME = "guideway_node"
 MODES = ("lockstep", "realtime")
@@ -156,6 +156,7 @@ class GuidewayNode(Node):
         self._clock_bytes = b""
         self._rail_encoder = JointStateEncoder(self.frame_id)
         self._probe_encoder = JointStateEncoder(self.frame_id)
+        self._loads_decoder = JointStateDecoder()
         self._first_step_wall: float | None = None
         self._last_step_wall: float | None = None
         self._diag_prev = (time.monotonic(), 0, 0.0)
@@ -269,7 +270,7 @@ class GuidewayNode(Node):
 
     def _handle_loads(self, data: bytes) -> None:
         """One ``vehicle/magnet_loads`` message, as the CDR bytes of the raw subscription."""
-        msg = decode_joint_state(data)
+        msg = self._loads_decoder.decode(data)
         stamp_ns = msg.stamp_ns
         magnets, reason, text = validate_loads(msg.name, msg.position, msg.velocity, msg.effort, self.limits)
         if magnets is None:
@@ -481,11 +482,17 @@ class GuidewayNode(Node):
                     peak[2], peak[3] = value, t
 
     def _publish_profile(self, stamp: Any) -> None:
+        """The deflected shapes (PointCloud2 while subscribed or recorded, MarkerArray while subscribed)."""
+        cloud_wanted = self.pub_cloud.get_subscription_count() > 0 or (
+            self.recorder is not None and self.recorder.records("guideway/profile"))
+        markers_wanted = self.pub_markers.get_subscription_count() > 0
+        if not (cloud_wanted or markers_wanted):
+            return
         x, rail, bridge = self.sim.profile()
         scale = self.cfg["profile.exaggeration"]
         spacing = self.cfg["profile.deck_spacing"]
         header = Header(stamp=stamp, frame_id=self.frame_id)
-        if self.pub_cloud.get_subscription_count() > 0 or self.recorder is not None:
+        if cloud_wanted:
             n = x.size
             data = np.zeros(2 * n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
                                           ("deflection", "<f4"), ("deck", "<f4")])
@@ -500,7 +507,7 @@ class GuidewayNode(Node):
             self.pub_cloud.publish(cloud)
             if self.recorder is not None:
                 self.recorder.write("guideway/profile", cloud, None)
-        if self.pub_markers.get_subscription_count() > 0:
+        if markers_wanted:
             markers = MarkerArray()
             for i, (deck, z, base, color) in enumerate((
                     ("rail", rail, 0.0, ColorRGBA(r=0.9, g=0.3, b=0.1, a=1.0)),

@@ -44,7 +44,7 @@ from sensor_msgs.msg import JointState
 from ..vehicle import VehicleConfigError, VehicleModel, VehicleParams, params_from_dict
 from .common import LOADS_QOS, SERIES_QOS, STATE_SUB_QOS, ThrottledLog, guarded, run_node, seconds_to_ns
 from .params import NodeParam, declare
-from .wire import JointStateData, JointStateEncoder, decode_joint_state
+from .wire import JointStateData, JointStateDecoder, JointStateEncoder
 
 NODE_NAME = "vehicle_node"
 
@@ -133,6 +133,7 @@ class VehicleNode(Node):
         self._last_loads = b""          # the last answer (CDR), repeated for a re-sent request
         self._loads_encoder = JointStateEncoder()
         self._gaps_encoder = JointStateEncoder()
+        self._rail_decoder = JointStateDecoder()
         self._last_request_wall = time.monotonic()
         self._gap_extremes = [math.inf, -math.inf]
         self._first_wall: float | None = None
@@ -204,7 +205,7 @@ class VehicleNode(Node):
     @guarded
     def _on_rail(self, data: bytes) -> None:
         t0 = time.perf_counter()
-        self._handle_rail(decode_joint_state(data))
+        self._handle_rail(self._rail_decoder.decode(data))
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
 

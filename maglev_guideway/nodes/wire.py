@@ -19,8 +19,7 @@ little-endian CDR directly, anything else through ``rclpy.serialization.deserial
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,8 +57,7 @@ def encode_clock(stamp_ns: int) -> bytes:
     return ENCAPSULATION + _stamp(stamp_ns)
 
 
-@dataclass(frozen=True)
-class JointStateData:
+class JointStateData(NamedTuple):
     """The fields of a decoded ``sensor_msgs/msg/JointState`` (arrays are read-only)."""
 
     stamp_ns: int
@@ -143,8 +141,13 @@ def decode_joint_state(data: bytes) -> JointStateData:
     Raises:
         WireError: truncated or inconsistent bytes.
     """
+    return _decode(data)[0]
+
+
+def _decode(data: bytes) -> tuple[JointStateData, int]:
+    """The fields, and where the name block ends (0 for other encapsulations)."""
     if data[:2] != ENCAPSULATION[:2]:
-        return _decode_with_rclpy(data)
+        return _decode_with_rclpy(data), 0
     try:
         sec, nanosec = _STAMP.unpack_from(data, 4)
         frame_id, offset = _read_string(data, 12)
@@ -157,12 +160,63 @@ def decode_joint_state(data: bytes) -> JointStateData:
         for _ in range(count):
             name, offset = _read_string(data, offset)
             names.append(name)
+        names_end = offset
         position, offset = _read_doubles(data, offset)
         velocity, offset = _read_doubles(data, offset)
         effort, offset = _read_doubles(data, offset)
     except (struct.error, UnicodeDecodeError) as exc:
         raise WireError(f"not a CDR JointState: {exc}") from exc
-    return JointStateData(sec * NS_PER_S + nanosec, frame_id, tuple(names), position, velocity, effort)
+    return JointStateData(sec * NS_PER_S + nanosec, frame_id, tuple(names), position, velocity, effort), names_end
+
+
+class JointStateDecoder:
+    """:func:`decode_joint_state` that remembers the layout of the last message.
+
+    A stream of one sender's messages repeats the frame id, the names and the array lengths
+    from one step to the next; when the bytes from the frame id to the end of the names equal
+    the last message's and the three arrays have the last length again, only the stamp and one
+    (3, n) view of the three arrays are read.
+    """
+
+    def __init__(self) -> None:
+        self._prefix = b""          # bytes 12 .. end of the names of the last message
+        self._last: JointStateData | None = None
+        self._counts = _U32
+        self._counts_at = 0
+        self._data_at = 0
+        self._size = 0              # bytes the message needs
+
+    def decode(self, data: bytes) -> JointStateData:
+        """The fields of the CDR bytes of a ``sensor_msgs/msg/JointState``.
+
+        Raises:
+            WireError: truncated or inconsistent bytes.
+        """
+        last = self._last
+        if last is not None and data.startswith(self._prefix, 12) and data[:2] == ENCAPSULATION[:2]:
+            n = len(last.name)
+            if len(data) >= self._size and self._counts.unpack_from(data, self._counts_at) == (n, n, n):
+                sec, nanosec = _STAMP.unpack_from(data, 4)
+                block = np.ndarray((3, n), "<f8", data, self._data_at, (8 * n + 8, 8))
+                return JointStateData(sec * NS_PER_S + nanosec, last.frame_id, last.name, block[0], block[1],
+                                      block[2])
+        msg, names_end = _decode(data)
+        self._remember(data, msg, names_end)
+        return msg
+
+    def _remember(self, data: bytes, msg: JointStateData, names_end: int) -> None:
+        n = len(msg.name)
+        if not names_end or n == 0 or not len(msg.position) == len(msg.velocity) == len(msg.effort) == n:
+            self._last = None
+            return
+        counts_at = names_end + (-(names_end - 4) % 4)
+        data_at = counts_at + 4 + (-(counts_at + 4 - 4) % 8)
+        # position count, (pad) position data; velocity count, 4 pad, data; effort count, 4 pad, data
+        self._counts = struct.Struct(f"<I{data_at - counts_at - 4 + 8 * n}xI{4 + 8 * n}xI")
+        self._counts_at, self._data_at = counts_at, data_at
+        self._size = data_at + 3 * 8 * n + 2 * 8
+        self._prefix = bytes(data[12:names_end])
+        self._last = msg
 
 
 def _decode_with_rclpy(data: bytes) -> JointStateData:
