@@ -53,6 +53,25 @@ static Py_ssize_t count_of(const Py_buffer *view, int is_complex)
     return view->len / (Py_ssize_t)(is_complex ? 2 * sizeof(double) : sizeof(double));
 }
 
+static void release_arrays(Py_buffer *views, int count)
+{
+    for (int i = 0; i < count; i++) PyBuffer_Release(&views[i]);
+}
+
+/* get_array for each of `count` objects; on failure, releases what it got and returns -1.
+ * writable and is_complex may be NULL (all read-only / all float64). */
+static int get_arrays(PyObject *const *objs, Py_buffer *views, int count, const char *const *names,
+                      const int *writable, const int *is_complex)
+{
+    for (int i = 0; i < count; i++) {
+        if (get_array(objs[i], &views[i], writable ? writable[i] : 0, is_complex ? is_complex[i] : 0, names[i]) < 0) {
+            release_arrays(views, i);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 static double clip(double x, double low, double high)
 {
     return x < low ? low : (x > high ? high : x);
@@ -146,24 +165,23 @@ static PyObject *patch_features(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOOndO", &lo_o, &hi_o, &w_o, &rows, &span, &out_o)) {
         return NULL;
     }
-    Py_buffer lo, hi, w, out;
-    if (get_array(lo_o, &lo, 0, 0, "lo") < 0) return NULL;
-    if (get_array(hi_o, &hi, 0, 0, "hi") < 0) { PyBuffer_Release(&lo); return NULL; }
-    if (get_array(w_o, &w, 0, 0, "w") < 0) { PyBuffer_Release(&lo); PyBuffer_Release(&hi); return NULL; }
-    if (get_array(out_o, &out, 1, 0, "out") < 0) {
-        PyBuffer_Release(&lo); PyBuffer_Release(&hi); PyBuffer_Release(&w); return NULL;
-    }
+    PyObject *const objs[4] = {lo_o, hi_o, w_o, out_o};
+    static const char *const names[4] = {"lo", "hi", "w", "out"};
+    static const int writable[4] = {0, 0, 0, 1};
+    Py_buffer v[4];
+    if (get_arrays(objs, v, 4, names, writable, NULL) < 0) return NULL;
+    Py_buffer *lo_v = &v[0], *hi_v = &v[1], *w_v = &v[2], *out_v = &v[3];
     PyObject *result = NULL;
-    Py_ssize_t edges = count_of(&lo, 0), n_out = count_of(&out, 0);
-    if (rows <= 0 || !(span > 0.0) || count_of(&hi, 0) != edges || count_of(&w, 0) != edges
+    Py_ssize_t edges = count_of(lo_v, 0), n_out = count_of(out_v, 0);
+    if (rows <= 0 || !(span > 0.0) || count_of(hi_v, 0) != edges || count_of(w_v, 0) != edges
         || edges % rows != 0 || n_out % rows != 0) {
         PyErr_SetString(PyExc_ValueError, "patch_features: lo, hi, w must be (rows, P) and out (rows, N); span > 0");
         goto done;
     }
     {
         Py_ssize_t patches = edges / rows, n = n_out / rows;
-        const double *lo_p = lo.buf, *hi_p = hi.buf, *w_p = w.buf;
-        double *out_p = out.buf, scale = 2.0 / span;
+        const double *lo_p = lo_v->buf, *hi_p = hi_v->buf, *w_p = w_v->buf;
+        double *out_p = out_v->buf, scale = 2.0 / span;
         Py_ssize_t row[EDGE_BLOCK];
         double wb[EDGE_BLOCK], ab[EDGE_BLOCK], bb[EDGE_BLOCK];
         int count = 0;
@@ -187,7 +205,7 @@ static PyObject *patch_features(PyObject *self, PyObject *args)
     result = Py_None;
     Py_INCREF(result);
 done:
-    PyBuffer_Release(&lo); PyBuffer_Release(&hi); PyBuffer_Release(&w); PyBuffer_Release(&out);
+    release_arrays(v, 4);
     return result;
 }
 
@@ -247,22 +265,15 @@ static PyObject *advance_state(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOOO", &objs[0], &objs[1], &objs[2], &objs[3])) {
         return NULL;
     }
-    static const char *names[4] = {"update_t", "load_rows", "work", "features"};
+    static const char *const names[4] = {"update_t", "load_rows", "work", "features"};
     static const int writable[4] = {0, 0, 1, 0};
     Py_buffer v[4];
-    int got = 0;
-    PyObject *result = NULL;
     StepSizes z;
-    for (; got < 4; got++) {
-        if (get_array(objs[got], &v[got], writable[got], 0, names[got]) < 0) goto done;
-    }
-    if (step_sizes(&v[0], &v[1], &v[2], &v[3], &z) < 0
-        || advance(v[0].buf, v[1].buf, v[2].buf, v[3].buf, &z) < 0) goto done;
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
-    return result;
+    if (get_arrays(objs, v, 4, names, writable, NULL) < 0) return NULL;
+    int failed = step_sizes(&v[0], &v[1], &v[2], &v[3], &z) < 0 || advance(v[0].buf, v[1].buf, v[2].buf, v[3].buf, &z) < 0;
+    release_arrays(v, 4);
+    if (failed) return NULL;
+    Py_RETURN_NONE;
 }
 
 static PyObject *exact_step(PyObject *self, PyObject *args)
@@ -273,16 +284,13 @@ static PyObject *exact_step(PyObject *self, PyObject *args)
                           &objs[6], &objs[7], &dt, &span)) {
         return NULL;
     }
-    static const char *names[8] = {"update_t", "load_rows", "work", "features", "centre", "length",
-                                   "force_per_length", "speed"};
+    static const char *const names[8] = {"update_t", "load_rows", "work", "features", "centre", "length",
+                                         "force_per_length", "speed"};
     static const int writable[8] = {0, 0, 1, 1, 0, 0, 0, 0};
     Py_buffer v[8];
-    int got = 0;
     PyObject *result = NULL;
     StepSizes z;
-    for (; got < 8; got++) {
-        if (get_array(objs[got], &v[got], writable[got], 0, names[got]) < 0) goto done;
-    }
+    if (get_arrays(objs, v, 8, names, writable, NULL) < 0) return NULL;
     if (step_sizes(&v[0], &v[1], &v[2], &v[3], &z) < 0) goto done;
     {
         Py_ssize_t patches = count_of(&v[4], 0);
@@ -306,7 +314,7 @@ static PyObject *exact_step(PyObject *self, PyObject *args)
     result = Py_None;
     Py_INCREF(result);
 done:
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    release_arrays(v, 8);
     return result;
 }
 
@@ -372,15 +380,12 @@ static PyObject *modal_outputs(PyObject *self, PyObject *args)
                           &objs[6], &first, &steps)) {
         return NULL;
     }
-    static const char *names[7] = {"poles", "hold0", "hold1", "forces", "outputs", "state", "y"};
+    static const char *const names[7] = {"poles", "hold0", "hold1", "forces", "outputs", "state", "y"};
     static const int writable[7] = {0, 0, 0, 0, 0, 1, 1}, is_complex[7] = {1, 1, 1, 1, 1, 1, 0};
     Py_buffer v[7];
-    int got = 0;
     PyObject *result = NULL;
     double *ws = NULL;
-    for (; got < 7; got++) {
-        if (get_array(objs[got], &v[got], writable[got], is_complex[got], names[got]) < 0) goto done;
-    }
+    if (get_arrays(objs, v, 7, names, writable, is_complex) < 0) return NULL;
     const Py_buffer *pv = &v[0], *h0v = &v[1], *h1v = &v[2], *gv = &v[3], *wv = &v[4], *sv = &v[5], *yv = &v[6];
     /* Shapes: poles, hold0, hold1, state (B, m); forces (B, K, m) for steps first, first + 1, ...;
      * outputs (n_out, m); y (B, n_out, T + 1), filled at columns first + 1 .. first + steps. */
@@ -425,7 +430,7 @@ static PyObject *modal_outputs(PyObject *self, PyObject *args)
     Py_INCREF(result);
 done:
     free(ws);
-    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    release_arrays(v, 7);
     return result;
 }
 
