@@ -7,9 +7,12 @@ follows in closed form, z_{k+1} = e^{λh} z_k + (Γa − Γb) b f_k + Γb b f_{k
 Γa = (e^{λh} − 1)/λ, Γb = (e^{λh} − 1 − λh)/(λ² h) and b the rows of V⁻¹ B_q
 (:class:`ModalBasis`). The input is real, so only one eigenvalue of each conjugate pair is
 propagated (weight 2 on its real part). The modal recurrences of all modes (and of a batch of runs
-with different poles) run as a blocked linear scan (:func:`modal_scan`); past the last load the
-state is propagated by powers of the poles. This is the same exact discretisation the real-time
-:class:`~.integrators.ExactStepper` uses, to rounding (the tests check 1e-9; ≈1e-13 is typical).
+with different poles) run in the compiled kernel (:mod:`.kernels`), or where it is not built as a
+blocked linear scan in numpy (:func:`blocked_scan`); :func:`modal_scan` picks. A single run
+(:func:`exact_response`) is fed its loads in pieces of :data:`PIECE` steps, so that the load
+features and modal forces of a piece stay small and warm in cache. This is the same exact
+discretisation the real-time :class:`~.integrators.ExactStepper` uses, to rounding (the tests
+check 1e-9; ≈1e-13 is typical).
 
 Where V is badly conditioned (a near-defective system) :func:`sequential_response` steps the
 physical recurrence instead.

@@ -20,10 +20,9 @@ x = [q; q̇] — organised for throughput:
   ``integrator.dt``; ``"config"`` uses ``integrator.dt`` for every speed.
 * **All speeds of a batch at once.** Runs differ in length (the free-vibration tail is a fixed
   time); each batch is carried to its longest run and each run is read only up to its own end
-  (the recurrence is causal, so the extra steps change nothing). The poles differ per run, so
-  the modal recurrences run as a blocked linear scan over (runs × modes) arrays
-  (:func:`modal_scan`); in the free-vibration tail (no load) the state is propagated by powers
-  of the poles.
+  (the recurrence is causal, so the extra steps change nothing). The poles differ per run; the
+  modal recurrences of all runs and modes are one call of :func:`modal_scan` (compiled, or a
+  blocked linear scan over (runs × modes) arrays in numpy).
 
 Each run equals ``simulate`` with ``integrator.dt = h_v`` and ``load.speed = v`` to rounding
 (≈1e-13 relative; the tests check 1e-9).
