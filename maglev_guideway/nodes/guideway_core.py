@@ -101,27 +101,46 @@ def validate_loads(names: Sequence[str], position: Sequence[float], velocity: Se
     return MagnetSet(tuple(names), x, v, f), "", ""
 
 
-@dataclass(frozen=True)
-class RailSeries:
-    """Chebyshev series of the rail readout rows, fitted once to the model's exact rows.
+def _out_of_range(data: FloatArray, limits: Limits) -> tuple[str, str]:
+    """(reason, text) for loads (rows position, velocity, effort) that are not finite or beyond a limit."""
+    if not np.isfinite(data).all():
+        row, i = (int(a[0]) for a in np.nonzero(~np.isfinite(data)))
+        label = ("position", "velocity", "effort")[row]
+        return "non_finite", f"{label}[{i}] = {float(data[row, i])!r} is not finite"
+    checks = (("position_limit", "position", 0, limits.max_position, "m", "limits.max_position"),
+              ("speed_limit", "velocity", 1, limits.max_speed, "m/s", "limits.max_speed"),
+              ("force_limit", "effort", 2, limits.max_force, "N", "limits.max_force"))
+    for reason, label, row, bound, unit, key in checks:
+        i = int(np.argmax(np.abs(data[row])))
+        if abs(data[row, i]) > bound:
+            return reason, f"|{label}[{i}]| = {abs(data[row, i]):g} {unit} > {key} = {bound:g} {unit}"
+    raise AssertionError("loads within every limit were reported out of range")
 
-    Φ(x) = ∫₀ˣ z_rail (the rows of ``footprint_matrix("rail", 0, x)`` times x) and z_rail(x)
-    (``deflection_matrix("rail", x)``), both as one :class:`ChebyshevFamily` from the model's
-    ``fit_chebyshev``: evaluating both at every footprint edge is then one set of Chebyshev
-    polynomials and one matrix product, instead of the closed-form mode shapes' dozens of small
-    numpy calls. Mode shapes are entire functions, so the series agree with the rows to rounding
-    (checked at start-up to 1e-12 of their largest value).
+
+@dataclass(frozen=True)
+class FootprintSeries:
+    """Chebyshev series of the rail readout rows of one footprint length, fitted once to the
+    model's exact rows.
+
+    Φ(x)/l with Φ(x) = ∫₀ˣ z_rail (the rows of ``footprint_matrix("rail", 0, x)`` times x) and
+    z_rail(x)/l (``deflection_matrix("rail", x)``), for the footprint length l, as one
+    :class:`ChebyshevFamily` from the model's ``fit_chebyshev``: evaluating both at every
+    footprint edge is then one set of Chebyshev polynomials and one matrix product, instead of
+    the closed-form mode shapes' dozens of small numpy calls. Mode shapes are entire functions,
+    so the series agree with the rows to rounding (checked at start-up to 1e-12 of their
+    largest value).
     """
 
     span: float        #: m
     degree: int        #: Chebyshev terms N
-    #: (3N, 2n): maps the state [q; q̇] to the coefficients of Φ·q, Φ·q̇ and z·q.
+    #: (3N, 2n): maps the state [q; q̇] to the coefficients of Φ·q/l, Φ·q̇/l and z·q/l.
     state_map: FloatArray
 
     @classmethod
-    def fit(cls, guideway: LinearGuideway, tol: float = 1e-12) -> "RailSeries | None":
-        """The series of a modal guideway, or None where they do not reproduce the rows to
-        ``tol`` (the piecewise cubic rows of ``fe`` are not smooth and do not converge)."""
+    def fit(cls, guideway: LinearGuideway, length: float, tol: float = 1e-12) -> "FootprintSeries | None":
+        """The series of a modal guideway for footprints of ``length`` (m), or None where they
+        do not reproduce the rows to ``tol`` (the piecewise cubic rows of ``fe`` are not smooth
+        and do not converge)."""
         if not isinstance(guideway, ModalGuideway):
             return None
         span, n = float(guideway.span_length), guideway.n_dof
@@ -138,35 +157,20 @@ class RailSeries:
         exact = rows(x)
         if np.max(np.abs(family(x) - exact)) > tol * max(float(np.max(np.abs(exact))), 1e-300):
             return None
-        c_integral, c_deflection = family.coefficients[:n].T, family.coefficients[n:].T   # (N, n)
+        c_integral, c_deflection = family.coefficients[:n].T / length, family.coefficients[n:].T / length
         state_map = np.zeros((3 * family.degree, 2 * n))
         state_map[: family.degree, :n] = c_integral
         state_map[family.degree: 2 * family.degree, n:] = c_integral
         state_map[2 * family.degree:, :n] = c_deflection
         return cls(span, family.degree, state_map)
 
-    def evaluate(self, x: FloatArray, q: FloatArray, qdot: FloatArray
-                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(Φ(x)·q (m²), Φ(x)·q̇ (m²/s), z(x)·q (m)) at x (any shape; clipped to the span)."""
+    def evaluate(self, edges: FloatArray, q: FloatArray, qdot: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """For footprints [edges[0], edges[1]] (shape (2, P), clipped to the span): their
+        (mean deflection m, partial rate m/s) as the columns of a (P, 2) array, and z/l at the
+        edges (dimensionless, shape (2, P))."""
         coefficients = (self.state_map @ np.concatenate((q, qdot))).reshape(3, self.degree)
-        values = chebyshev_polynomials(x, self.span, self.degree) @ coefficients.T
-        return values[..., 0], values[..., 1], values[..., 2]
-
-
-def _out_of_range(data: FloatArray, limits: Limits) -> tuple[str, str]:
-    """(reason, text) for loads (rows position, velocity, effort) that are not finite or beyond a limit."""
-    if not np.isfinite(data).all():
-        row, i = (int(a[0]) for a in np.nonzero(~np.isfinite(data)))
-        label = ("position", "velocity", "effort")[row]
-        return "non_finite", f"{label}[{i}] = {float(data[row, i])!r} is not finite"
-    checks = (("position_limit", "position", 0, limits.max_position, "m", "limits.max_position"),
-              ("speed_limit", "velocity", 1, limits.max_speed, "m/s", "limits.max_speed"),
-              ("force_limit", "effort", 2, limits.max_force, "N", "limits.max_force"))
-    for reason, label, row, bound, unit, key in checks:
-        i = int(np.argmax(np.abs(data[row])))
-        if abs(data[row, i]) > bound:
-            return reason, f"|{label}[{i}]| = {abs(data[row, i]):g} {unit} > {key} = {bound:g} {unit}"
-    raise AssertionError("loads within every limit were reported out of range")
+        values = chebyshev_polynomials(edges, self.span, self.degree) @ coefficients.T   # (2, P, 3)
+        return values[1, :, :2] - values[0, :, :2], values[..., 2]
 
 
 class GuidewaySim:
@@ -189,8 +193,7 @@ class GuidewaySim:
         self.span = float(params.span_length)
         self.k = 0
         self._half_footprint = np.array([[-0.5], [0.5]]) * self.magnet_length   # m, edges - centre
-        self._edge_sign = np.array([[-1.0], [1.0]])   # the rear edge leaves, the front one enters
-        self._series = RailSeries.fit(self.guideway)
+        self._series = FootprintSeries.fit(self.guideway, self.magnet_length)
         self.set_probes(probe_positions)
         self.set_profile_points(profile_points)
 
@@ -237,27 +240,22 @@ class GuidewaySim:
         is the total derivative as the footprint moves with the magnet, exactly:
         dm/dt = (Φ(b) − Φ(a))·q̇ / l + [v_b z(b) − v_a z(a)] / l, where an edge moves at the
         magnet's speed while it is on the span and not at all while it is clipped to a span end.
-        Φ and z come from :class:`RailSeries` where it applies (one Chebyshev evaluation for all
-        edges), else from the model's ``footprint_matrix`` and ``deflection_matrix``.
+        Φ and z come from :class:`FootprintSeries` where it applies (one Chebyshev evaluation for
+        all edges), else from the model's ``footprint_matrix`` and ``deflection_matrix``.
         """
-        n = magnets.count
-        if n == 0:
+        if magnets.count == 0:
             return np.zeros(0), np.zeros(0)
         q, qdot = self.stepper.q, self.stepper.qdot
-        length = self.magnet_length
         edges = magnets.position + self._half_footprint           # (2, P): rear and front edges
         if self._series is not None:
-            integral_q, integral_qdot, z = self._series.evaluate(edges, q, qdot)
-            mean = (integral_q[1] - integral_q[0]) / length
-            rate = (integral_qdot[1] - integral_qdot[0]) / length
+            mean_rate, z_per_length = self._series.evaluate(edges, q, qdot)
         else:
-            rows = self.guideway.footprint_matrix("rail", edges[0], edges[1])
-            mean, rate = rows @ q, rows @ qdot
-            z = (self.guideway.deflection_matrix("rail", edges.ravel()) @ q).reshape(edges.shape)
-        moving = (edges > 0.0) & (edges < self.span)
-        flux = (moving * (self._edge_sign * magnets.velocity)) * z
-        rate += (flux[1] + flux[0]) / length
-        return mean, rate
+            g, length = self.guideway, self.magnet_length
+            rows = g.footprint_matrix("rail", edges[0], edges[1])
+            mean_rate = np.stack((rows @ q, rows @ qdot), axis=1)
+            z_per_length = (g.deflection_matrix("rail", edges.ravel()) @ q).reshape(edges.shape) / length
+        flux = ((edges > 0.0) & (edges < self.span)) * magnets.velocity * z_per_length
+        return mean_rate[:, 0], mean_rate[:, 1] + (flux[1] - flux[0])
 
     def probe_deflections(self) -> FloatArray:
         """Deflection (m) at the probes, bridge rows first (the first of :meth:`probes`)."""

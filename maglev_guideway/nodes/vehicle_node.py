@@ -176,7 +176,7 @@ class VehicleNode(Node):
                 i = self._index.get(name)
                 if i is not None and j < len(pos) and j < len(vel):
                     r[i], rdot[i] = pos[j], vel[j]
-        if not (np.isfinite(r).all() and np.isfinite(rdot).all()):
+        if not all(map(math.isfinite, r.tolist() + rdot.tolist())):
             self.counters["non_finite_rail"] += 1
             self._log.log(self, "warn", "nonfinite", "guideway/rail_at_magnets has non-finite values; "
                           "using zero rail deflection")
@@ -232,7 +232,7 @@ class VehicleNode(Node):
             self._passed_ns = None
             self._origin_ns = t_ns
         else:
-            self.model.step((t_ns - self._answered_ns) / 1e9, self._prev_r, self._prev_rdot)
+            self.model.advance((t_ns - self._answered_ns) / 1e9, self._prev_r, self._prev_rdot)
             self.counters["steps"] += 1
         if self.model.finished(t):
             if self._passed_ns is None:
@@ -255,7 +255,7 @@ class VehicleNode(Node):
             return
         r, rdot = self._latest_r
         if self._k > 0:
-            self.model.step(self.dt, self._prev_r, self._prev_rdot)
+            self.model.advance(self.dt, self._prev_r, self._prev_rdot)
             self.counters["steps"] += 1
         t = self.model.time
         stamp_ns = self._origin_ns + seconds_to_ns(t)

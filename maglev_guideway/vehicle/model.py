@@ -152,6 +152,8 @@ class VehicleModel:
         self._names = tuple(params.magnets.names)
         self._offsets = np.asarray(params.magnets.offsets, dtype=float)
         self._lengths = _readonly(np.full(self._n, params.magnets.length))
+        self._speeds = _readonly(np.full(self._n, params.speed))
+        self._open_loop_forces = _readonly(np.full(self._n, params.open_loop.force_per_length * params.magnets.length))
         self._is_ems = params.controller == "ems"
         self._ems: EmsDynamics | None = EmsDynamics(params) if self._is_ems else None
         self._eig: NDArray[np.complex128] | None = None
@@ -252,7 +254,7 @@ class VehicleModel:
     def static_forces(self) -> FloatArray:
         """N, force of each magnet in static equilibrium (open loop: the constant force)."""
         if self._ems is None:
-            return np.full(self._n, self._p.open_loop.force_per_length * self._p.magnets.length)
+            return np.array(self._open_loop_forces)
         return np.full(self._n, self._ems.F_static)
 
     def magnet_loads(self, t: float, rail_deflection: ArrayLike | None = None) -> MagnetLoads:
@@ -269,9 +271,9 @@ class VehicleModel:
             ValueError: t is not the model time (EMS), or rail_deflection has the wrong shape.
         """
         x = self.magnet_positions(t)
-        v = np.full(self._n, self._p.speed)
+        x.setflags(write=False)
         if self._ems is None:
-            f = self.static_forces()
+            f = self._open_loop_forces
         else:
             if abs(t - self._t) > TIME_TOLERANCE:
                 raise ValueError(
@@ -279,18 +281,12 @@ class VehicleModel:
                     f"known at the model time (call step() to advance)"
                 )
             zr = self._rail_z if rail_deflection is None else self._vector(rail_deflection, "rail_deflection")
-            f = self._ems.rail_force_list(self._y, zr, self._rail_v)
-        return MagnetLoads(
-            names=self._names,
-            position=_readonly(x),
-            velocity=_readonly(v),
-            force=_readonly(f),
-            length=self._lengths,
-        )
+            f = _readonly(self._ems.rail_force_list(self._y, zr, self._rail_v))
+        return MagnetLoads(names=self._names, position=x, velocity=self._speeds, force=f, length=self._lengths)
 
     # ------------------------------------------------------------------ stepping
     def step(self, dt: float, rail_deflection: ArrayLike, rail_velocity: ArrayLike) -> VehicleStatus:
-        """Advance the vehicle from t to t + dt.
+        """Advance the vehicle from t to t + dt (:meth:`advance`) and return its :meth:`status`.
 
         Args:
             dt: s, step (> 0).
@@ -309,6 +305,11 @@ class VehicleModel:
             VehicleConfigError: the RK4 substep is too long for the fastest closed-loop mode
                 (names ems.integrator.substeps and the number needed).
         """
+        self.advance(dt, rail_deflection, rail_velocity)
+        return self.status()
+
+    def advance(self, dt: float, rail_deflection: ArrayLike, rail_velocity: ArrayLike) -> None:
+        """:meth:`step` without building the status (a co-simulation step that does not read it)."""
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt = {dt!r} must be a finite number > 0 s")
         zr = self._vector(rail_deflection, "rail_deflection")
@@ -329,7 +330,6 @@ class VehicleModel:
         self._rail_v = vr
         if self._ems is not None:
             self._check_gaps(gmin, gmax)
-        return self.status()
 
     def _vector(self, a: ArrayLike, what: str) -> list[float]:
         arr = np.asarray(a, dtype=float)
