@@ -75,6 +75,34 @@ def test_rail_readout_equals_the_footprint_mean_and_its_total_rate():
     assert z[0] == 0.0 and rate[0] == 0.0
 
 
+@pytest.mark.parametrize("formulation,series", [("corrected", True), ("paper", True), ("bridge_only", True),
+                                                ("fe", False)])
+def test_rail_readout_of_every_formulation_equals_the_models_exact_rows(formulation, series):
+    """The Chebyshev series of the readout (modal formulations) and the exact operators (fe)
+    both give the footprint mean and its total rate of the model's rows, on and off the span."""
+    extra = {"model.paper_rail_integrals": "exact"} if formulation == "paper" else {}
+    params = load_config(overrides={"model.formulation": formulation, "load.length": 3.0, **extra})
+    sim = GuidewaySim(params, [12.0])
+    assert (sim._series is not None) == series
+    g = sim.guideway
+    for k in range(300):
+        sim.step(MagnetSet(("a", "b"), np.array([2.0 + 27.78 * k * 1e-3, 9.0]), np.array([27.78, 0.0]),
+                           np.array([2e5, 1e5])))
+    q, qd = sim.stepper.q, sim.stepper.qdot
+    x = np.array([-5.0, -1.0, 0.5, 3.0, 12.0, 22.0, 23.5, 25.0, 30.0])
+    v = np.linspace(-30.0, 40.0, x.size)
+    z, rate = sim.rail_at(MagnetSet(tuple(f"m{i}" for i in range(x.size)), x, v, np.ones(x.size)))
+    lo, hi = x - 1.5, x + 1.5
+    rows = g.footprint_matrix("rail", lo, hi)
+    moving_lo = np.where((lo > 0.0) & (lo < 24.0), v, 0.0)
+    moving_hi = np.where((hi > 0.0) & (hi < 24.0), v, 0.0)
+    edges = g.deflection_matrix("rail", np.concatenate([lo, hi])) @ q
+    exact = rows @ qd + (moving_hi * edges[x.size:] - moving_lo * edges[: x.size]) / 3.0
+    np.testing.assert_allclose(z, rows @ q, rtol=0, atol=1e-12 * np.max(np.abs(rows @ q)))
+    np.testing.assert_allclose(rate, exact, rtol=0, atol=1e-12 * np.max(np.abs(exact)))
+    assert z[-1] == 0.0 and rate[-1] == 0.0 and z[0] == 0.0 and rate[0] == 0.0   # wholly off the span
+
+
 def test_node_defaults_equal_config_guideway_yaml():
     from maglev_guideway.nodes.guideway_node import NODE_PARAMS
     from maglev_guideway.nodes.params import model_params
