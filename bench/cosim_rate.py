@@ -2,9 +2,17 @@
 ping-pong of the same message sizes and executor, measured in the same run; and the realtime
 mode at 1 kHz (fraction of steps published, lateness).
 
-    python bench/cosim_rate.py [--steps 5000] [--roundtrips 5000] [--realtime-s 5] [--json]
+    python bench/cosim_rate.py [--steps 5000] [--roundtrips 5000] [--repeats 3] [--realtime-s 5] [--json]
 
-``--json`` prints one last line ``{"lockstep_steps_per_s": .., "raw_pingpong_per_s": .., ...}``.
+The shipping nodes run with their default configuration (config/guideway.yaml defaults,
+config/vehicle.yaml, open-loop vehicle). The ping-pong echoes rclpy JointState message objects
+with the QoS of the lockstep topics. On a shared machine the rates drift by tens of percent
+within a minute, so the measurement alternates: ping-pong, lockstep, ping-pong, lockstep, ...,
+ping-pong (``--repeats`` lockstep runs); each lockstep run is compared with the mean of the two
+ping-pongs around it, and the figures reported are the medians over the repeats (the single
+runs are listed too).
+
+``--json`` prints one last line ``{"lockstep_steps_per_s": .., "raw_pingpong_per_s": .., "ratio": ..}``.
 Every process uses loopback-only discovery and a leased domain id.
 """
 from __future__ import annotations
@@ -12,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -125,6 +134,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=5000, help="lockstep steps (default 5000)")
     parser.add_argument("--roundtrips", type=int, default=5000, help="ping-pong round trips (default 5000)")
+    parser.add_argument("--repeats", type=int, default=3, help="lockstep runs, each between two ping-pongs "
+                        "(default 3; the figures are medians)")
     parser.add_argument("--realtime-s", type=float, default=5.0, help="realtime run length, s (0 = skip)")
     parser.add_argument("--executor", default="events", choices=("events", "single"))
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
@@ -133,17 +144,23 @@ def main() -> int:
     if args.pong:
         return pong(args.executor)
     work = Path(tempfile.mkdtemp(prefix="maglev_bench_"))
+    repeats = max(1, args.repeats)
     with procs.allocate_domain_id() as lease:
         env = procs.ros_env(lease.domain_id)
-        raw = pingpong(env, args.roundtrips, 1, args.executor)
-        lock = lockstep(env, args.steps, work, args.executor)
-        raw_after = pingpong(env, args.roundtrips, 1, args.executor)
+        raws = [pingpong(env, args.roundtrips, 1, args.executor)]
+        locks = []
+        for _ in range(repeats):
+            locks.append(lockstep(env, args.steps, work, args.executor))
+            raws.append(pingpong(env, args.roundtrips, 1, args.executor))
         rt = realtime(env, args.realtime_s, work) if args.realtime_s > 0 else {}
-    raw_mean = 0.5 * (raw + raw_after)
+    lock_rates = [lock["steps_per_s"] for lock in locks]
+    raw_around = [0.5 * (raws[i] + raws[i + 1]) for i in range(repeats)]
+    ratios = [rate / raw for rate, raw in zip(lock_rates, raw_around)]
     result = {
-        "lockstep_steps_per_s": lock["steps_per_s"], "raw_pingpong_per_s": raw_mean,
-        "ratio": lock["steps_per_s"] / raw_mean, "raw_pingpong_before_per_s": raw,
-        "raw_pingpong_after_per_s": raw_after, "lockstep_steps": lock["steps"], "executor": args.executor,
+        "lockstep_steps_per_s": statistics.median(lock_rates), "raw_pingpong_per_s": statistics.median(raw_around),
+        "ratio": statistics.median(ratios), "repeats": repeats,
+        "lockstep_runs_steps_per_s": lock_rates, "raw_pingpong_runs_per_s": raws, "ratio_runs": ratios,
+        "lockstep_steps": locks[-1]["steps"], "executor": args.executor,
         "load_average_1min": os.getloadavg()[0],
     }
     if rt:
@@ -153,6 +170,8 @@ def main() -> int:
                       realtime_skipped_steps=rt["skipped_steps"])
     if not args.json:
         for key, value in result.items():
+            if isinstance(value, list):
+                value = " ".join(f"{v:.4g}" for v in value)
             print(f"{key:32s} {value:.4g}" if isinstance(value, float) else f"{key:32s} {value}")
     print(json.dumps(result))
     return 0
