@@ -39,9 +39,11 @@ guideway_node:
     summary_path: ''               # JSON summary written at shutdown ('' = none)
     probes:
       positions: [12.0]            # m, runtime; the midspan L/2 of the shipped span; names bridge@12.000, rail@12.000
-      enabled: true                # runtime; guideway/probes once per step
+      enabled: true                # runtime; guideway/probes once per step, built only while it has a
+                                   # subscriber or is recorded (the summary's probe peaks: every step)
     profile:
-      rate: 20.0                   # Hz of sim time, runtime; guideway/profile (PointCloud2) + profile_markers; 0 = off
+      rate: 20.0                   # Hz of sim time, runtime; guideway/profile (PointCloud2) + profile_markers; 0 = off;
+                                   # each built only while subscribed (the cloud also while recorded)
       points: 49                   # runtime; points per deck along the span
       exaggeration: 200.0          # 1, runtime; vertical scale of the drawn shapes (visualisation only)
       deck_spacing: 1.5            # m, runtime; drawn distance of the bridge line below the rail line
