@@ -61,7 +61,8 @@ class MagnetSet:
         """Uniform patches of ``length`` (m) carrying each magnet's total force."""
         if not self.names:
             return LoadPatches.none()
-        return LoadPatches.from_forces(self.position, length, self.force, self.velocity)
+        # LoadPatches.from_forces without its normalisation: the arrays are float64 of length P.
+        return LoadPatches(self.position, np.full(self.count, length), self.force / length, self.velocity)
 
 
 NO_MAGNETS = MagnetSet((), np.zeros(0), np.zeros(0), np.zeros(0))
@@ -89,15 +90,15 @@ def validate_loads(names: Sequence[str], position: Sequence[float], velocity: Se
         seen: set[str] = set()
         dup = next(x for x in names if x in seen or seen.add(x))  # type: ignore[func-returns-value]
         return None, "duplicate_name", f"magnet name {dup!r} appears more than once"
-    data = np.array((position, velocity, effort), dtype=float).reshape(3, n)
+    x, v, f = np.asarray(position, dtype=float), np.asarray(velocity, dtype=float), np.asarray(effort, dtype=float)
     if n:
-        # One pass for the common case: NaN propagates through max and fails every bound, as
-        # does inf; only then find out which check failed, in the order of REJECT_REASONS.
-        peaks = np.abs(data).max(axis=1).tolist()
-        if not (peaks[0] <= limits.max_position and peaks[1] <= limits.max_speed
-                and peaks[2] <= limits.max_force):
-            return (None, *_out_of_range(data, limits))
-    x, v, f = data
+        # The common case in a few builtins on floats (cheaper than numpy for a few magnets): the
+        # sum is finite only if every value is; then each peak against its bound. Only a failure
+        # looks for which check failed, in the order of REJECT_REASONS.
+        xs, vs, fs = x.tolist(), v.tolist(), f.tolist()
+        if not (math.isfinite(sum(xs) + sum(vs) + sum(fs)) and max(map(abs, xs)) <= limits.max_position
+                and max(map(abs, vs)) <= limits.max_speed and max(map(abs, fs)) <= limits.max_force):
+            return (None, *_out_of_range(np.array((x, v, f)), limits))
     return MagnetSet(tuple(names), x, v, f), "", ""
 
 

@@ -135,6 +135,7 @@ class GuidewayNode(Node):
         self.dt = self.params.dt
         self.dt_ns = seconds_to_ns(self.dt)
         self.tolerance_ns = max(1, int(self.dt_ns // 1000))
+        self._whole_ns = abs(self.dt_ns - self.dt * 1e9) < 1e-6   # dt is a whole number of ns
         self.frame_id: str = values["frame_id"]
         self.executor_kind: str = values["executor"]
         self.summary_path: str = values["summary_path"]
@@ -311,7 +312,7 @@ class GuidewayNode(Node):
     # ------------------------------------------------------------------ lockstep
     def _t_ns(self, k: int) -> int:
         """Sim time of step k in ns (exact k dt when dt is a whole number of ns)."""
-        return k * self.dt_ns if abs(self.dt_ns - self.dt * 1e9) < 1e-6 else seconds_to_ns(k * self.dt)
+        return k * self.dt_ns if self._whole_ns else seconds_to_ns(k * self.dt)
 
     def _stamp_ns(self, k: int) -> int:
         """Stamp of step k: the sim time (lockstep) or the ROS time of its schedule (realtime)."""
