@@ -101,6 +101,21 @@ def test_one_call_step_equals_features_then_advance_bitwise() -> None:
     assert np.array_equal(one.q, two.q) and np.array_equal(one.qdot, two.qdot)
 
 
+@compiled_only
+def test_compiled_step_takes_any_patch_arrays() -> None:
+    """Patches built from strided or integer arrays step like contiguous float64 ones; patches of
+    mismatched sizes are refused with a message."""
+    params = load_config()
+    g = build_guideway(params)
+    a, b = ExactStepper(g, params.dt), ExactStepper(g, params.dt)
+    wide = np.array([[3.0, 0.0], [12.0, 0.0], [22400.0, 0.0], [27.0, 0.0]])
+    a.step(LoadPatches(wide[0, ::2], wide[1, ::2], wide[2, ::2], np.array([27])))
+    b.step(LoadPatches.of(3.0, 12.0, 22400.0, 27.0))
+    assert np.array_equal(a.q, b.q) and np.any(a.q != 0.0)
+    with pytest.raises(ValueError, match="differ in size"):
+        a.step(LoadPatches(np.zeros(2), np.ones(1), np.ones(1), np.zeros(1)))
+
+
 def reference_scan(poles: np.ndarray, u: np.ndarray, steps: int, w: np.ndarray) -> np.ndarray:
     """The recurrence z_{k+1} = p z_k + u_k, y = Re(W z), one step at a time."""
     y = np.zeros((poles.shape[0], w.shape[0], steps + 1))

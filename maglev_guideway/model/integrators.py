@@ -234,9 +234,14 @@ class ExactStepper(Stepper):
     def step(self, loads: LoadPatches) -> None:
         if self._kernel is not None:
             # One call; s(t_{k+1}) stays in _both[1] (overwritten by the next step).
-            self._kernel.exact_step(self._update_t, self._load_rows, self._work, self._both, loads.centre,
-                                    loads.length, loads.force_per_length, loads.speed, self.dt,
-                                    self.guideway.span_length)
+            arrays = (loads.centre, loads.length, loads.force_per_length, loads.speed)
+            try:
+                self._kernel.exact_step(self._update_t, self._load_rows, self._work, self._both, *arrays,
+                                        self.dt, self.guideway.span_length)
+            except ValueError:      # patches built from strided or non-float64 arrays: convert, retry
+                self._kernel.exact_step(self._update_t, self._load_rows, self._work, self._both,
+                                        *(np.ascontiguousarray(a, dtype=float) for a in arrays),
+                                        self.dt, self.guideway.span_length)
             self._features = self._both[1]
             self.time += self.dt
             self.steps += 1
