@@ -50,14 +50,15 @@ class ModalBasis:
             interleaved, (n_dof, 2m): (f @ load_real) is b·f with complex128 memory layout.
         outputs: weighted output rows w_j (C_y V)_{:, j}, complex (n_out, m),
             w_j = 2 for complex λ_j, 1 for real, so that y = Re(outputs @ z).
-        feature_real: ``load_input``ᵀ @ load_real, (n_features, 2m): the same for load features s
-            (f = load_input @ s), without forming f.
+        feature_factors: the same for load features s (f = load_input @ s) without forming f:
+            matrices whose product is ``load_input``ᵀ @ load_real, (n_features, 2m) — through the
+            loaded coordinates only where that costs fewer operations.
     """
 
     eigenvalues: ComplexArray
     load_real: FloatArray
     outputs: ComplexArray
-    feature_real: FloatArray
+    feature_factors: tuple[FloatArray, ...]
 
     @property
     def size(self) -> int:
@@ -92,8 +93,14 @@ class ModalBasis:
         load_real = np.empty((n, 2 * b.shape[0]))
         load_real[:, 0::2] = b.real.T
         load_real[:, 1::2] = b.imag.T
-        feature_real = np.ascontiguousarray(guideway.load_input.T @ load_real)
-        return cls(lam[keep], load_real, out[:, keep] * weight[None, :], feature_real)
+        b_f = guideway.load_input
+        loaded = np.flatnonzero(np.any(b_f != 0.0, axis=1))
+        n_features, n_loaded, width = b_f.shape[1], loaded.size, load_real.shape[1]
+        if n_loaded * (n_features + width) < n_features * width:
+            factors = (np.ascontiguousarray(b_f[loaded].T), np.ascontiguousarray(load_real[loaded]))
+        else:
+            factors = (np.ascontiguousarray(b_f.T @ load_real),)
+        return cls(lam[keep], load_real, out[:, keep] * weight[None, :], factors)
 
     def modal_forces(self, forces: FloatArray) -> ComplexArray:
         """b·f for generalised forces f (N), shape (..., n_dof) → (..., m) complex.
@@ -110,7 +117,10 @@ class ModalBasis:
 
     def modal_feature_forces(self, features: FloatArray) -> ComplexArray:
         """b·f for the forces f = load_input @ s of load features s, shape (..., n_features) → (..., m)."""
-        return np.ascontiguousarray(np.asarray(features, dtype=float) @ self.feature_real).view(np.complex128)
+        g = np.asarray(features, dtype=float)
+        for factor in self.feature_factors:
+            g = g @ factor
+        return np.ascontiguousarray(g).view(np.complex128)
 
     def discretise(self, dt: FloatArray) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
         """Poles e^{λh} and first-order-hold weights (Γa − Γb, Γb) per run, each (B, m).
