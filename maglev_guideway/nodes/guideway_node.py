@@ -4,9 +4,15 @@ Topics (relative names; the contract is ``msg_schemas/README.md``):
 
 * subscribes ``vehicle/magnet_loads`` (sensor_msgs/JointState): magnet centre, speed, force;
 * publishes ``guideway/rail_at_magnets`` (JointState, once per step), ``guideway/probes``
-  (JointState, once per step), ``guideway/profile`` (PointCloud2) and
-  ``guideway/profile_markers`` (MarkerArray) at ``profile.rate``, ``/diagnostics`` and, in
-  lockstep, ``/clock``.
+  (JointState, once per step while subscribed or recorded), ``guideway/profile`` (PointCloud2)
+  and ``guideway/profile_markers`` (MarkerArray) at ``profile.rate`` (likewise only for
+  someone), ``/diagnostics`` and, in lockstep, ``/clock``.
+
+Per step the request comes first: on the loads the node validates them, steps the model, reads
+the rail under the magnets and publishes ``rail_at_magnets``; ``/clock``, the recording, the
+probes and the rest follow while the controller works. The per-step messages are CDR bytes
+serialized once (:mod:`.wire`): published as bytes, read from a raw subscription, and handed to
+the recorder as they were published.
 
 Services: ``~/reset`` (std_srvs/Trigger), ``~/pause`` (std_srvs/SetBool).
 
@@ -76,7 +82,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "span 1, z up (deflections are drawn downward)"),
     NodeParam("probes.positions", [12.0], "m", "probe positions along the guideway (default: the "
               "midspan L/2); names bridge@x and rail@x", -1e5, 1e5, runtime=True),
-    NodeParam("probes.enabled", True, "", "publish guideway/probes once per step", runtime=True),
+    NodeParam("probes.enabled", True, "", "publish guideway/probes once per step (built only while it "
+              "has a subscriber or is recorded)", runtime=True),
     NodeParam("profile.rate", 20.0, "Hz", "rate (in sim time) of guideway/profile and "
               "guideway/profile_markers; 0 = off", 0.0, 1000.0, runtime=True),
     NodeParam("profile.points", 49, "", "points of each deflected shape along the span", 2, 10000,

@@ -6,7 +6,9 @@ Topics (relative names; contract in ``msg_schemas/README.md``):
   under each magnet; in lockstep each message is the guideway's request for the loads at its
   stamp;
 * publishes ``vehicle/magnet_loads`` (JointState): magnet centres, speeds and forces, and, for
-  the EMS controller, ``vehicle/gaps`` (JointState: gap, gap rate, coil current per magnet).
+  the EMS controller, ``vehicle/gaps`` (JointState: gap, gap rate, coil current per magnet;
+  built only while it has a subscriber). Both as CDR bytes serialized once (:mod:`.wire`); the
+  request is read from a raw subscription, and the loads go out before any bookkeeping.
 
 Lockstep (default; the node runs on sim time, ``use_sim_time`` is set, ``/clock`` comes from
 the guideway): on the request stamped t_{k+1} the vehicle advances its model over
