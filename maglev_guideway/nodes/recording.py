@@ -1,7 +1,9 @@
 """In-process MCAP recording of what a node publishes (or receives), through ``maglev_guideway.bag``.
 
 The node hands each message to :class:`maglev_guideway.bag.BagWriter` right where it publishes
-or receives it: no extra DDS traffic, and the log time is the message's sim time. The one topic
+or receives it: no extra DDS traffic, and the log time is the message's sim time. The per-step
+messages are handed over as the CDR bytes that were published or received (serialized once, see
+:mod:`.wire`), so the bag holds exactly what went over the wire. The one topic
 of the loop the guideway neither publishes nor needs, the EMS vehicle's ``vehicle/gaps``, gets a
 subscription of its own when it is to be recorded.
 Lockstep runs record with ``overflow="wait"`` (a complete record matters more than pace),
