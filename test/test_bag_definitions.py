@@ -162,7 +162,11 @@ def test_setup_py_ships_the_definitions_as_package_data(tmp_path: Path) -> None:
                           str(tmp_path / "build")], cwd=src, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    built = tmp_path / "build" / "lib" / "maglev_guideway" / "bag" / "definitions"
+    # build/lib, or build/lib.<platform> for a package with an extension module (the kernels).
+    libs = sorted((tmp_path / "build").glob("lib*"))
+    assert len(libs) == 1, libs
+    built = libs[0] / "maglev_guideway" / "bag" / "definitions"
+    assert list((libs[0] / "maglev_guideway" / "model").glob("_kernels*.so")), "the model's kernels were not built"
     for t in SHIPPED_TYPES:
         assert (built / definition_filename(t)).is_file(), \
             f"{built / definition_filename(t)} missing: setup.py needs package_data " \
