@@ -51,6 +51,9 @@ def test_patch_features_match_numpy(modes: int, patches: int) -> None:
     assert np.max(np.abs(fast - slow)) <= 1e-12 * np.max(np.abs(slow))
     off = (np.minimum(hi, g.span_length) <= np.maximum(lo, 0.0)).all(axis=1)
     assert off.any() and np.all(fast[off] == 0.0)          # nothing on the span: exactly zero
+    lo[0, 0] = np.nan                                      # a NaN edge poisons its row, as in numpy
+    nan = kernels.patch_features(lo, hi, w, g.span_length, g.n_load_features)
+    assert np.isnan(nan[0]).all() and not np.isnan(nan[1:]).any()
 
 
 @compiled_only
@@ -114,6 +117,8 @@ def test_compiled_step_takes_any_patch_arrays() -> None:
     assert np.array_equal(a.q, b.q) and np.any(a.q != 0.0)
     with pytest.raises(ValueError, match="differ in size"):
         a.step(LoadPatches(np.zeros(2), np.ones(1), np.ones(1), np.zeros(1)))
+    a.step(LoadPatches.of(float("nan"), 12.0, 22400.0, 27.0))
+    assert np.isnan(a.q).all()                             # a NaN load is not silently dropped
 
 
 def reference_scan(poles: np.ndarray, u: np.ndarray, steps: int, w: np.ndarray) -> np.ndarray:

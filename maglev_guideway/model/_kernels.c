@@ -23,6 +23,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -97,13 +98,23 @@ static void add_difference(double *out, Py_ssize_t n, double w, double a, double
     }
 }
 
+/* A patch edge that is NaN makes its features NaN (as numpy's twin does), not silently nothing. */
+static int poison_if_nan(double *out, Py_ssize_t n, double lo, double hi)
+{
+    if (lo == lo && hi == hi) {
+        return 0;
+    }
+    for (Py_ssize_t j = 0; j < n; j++) out[j] += NAN;
+    return 1;
+}
+
 /* The features of one patch [lo, hi] (m) of w (N/m) on a span of length span. */
 static void add_patch(double *out, Py_ssize_t n, double w, double lo, double hi, double span)
 {
     double scale = 2.0 / span;
     double lo_c = clip(lo, 0.0, span), hi_c = clip(hi, 0.0, span);
-    if (!(hi_c > lo_c)) {
-        return; /* nothing on the span */
+    if (poison_if_nan(out, n, lo_c, hi_c) || !(hi_c > lo_c)) {
+        return; /* NaN, or nothing on the span */
     }
     add_difference(out, n, w, clip(lo_c * scale - 1.0, -1.0, 1.0), clip(hi_c * scale - 1.0, -1.0, 1.0));
 }
@@ -189,6 +200,7 @@ static PyObject *patch_features(PyObject *self, PyObject *args)
         memset(out_p, 0, (size_t)n_out * sizeof(double));
         for (Py_ssize_t i = 0; i < edges; i++) {
             double lo_c = clip(lo_p[i], 0.0, span), hi_c = clip(hi_p[i], 0.0, span);
+            if (poison_if_nan(out_p + (i / patches) * n, n, lo_c, hi_c)) continue;
             if (!(hi_c > lo_c) || w_p[i] == 0.0) continue;      /* nothing on the span */
             row[count] = i / patches;
             wb[count] = w_p[i];
