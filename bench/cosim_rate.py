@@ -10,7 +10,9 @@ with the QoS of the lockstep topics. On a shared machine the rates drift by tens
 within a minute, so the measurement alternates: ping-pong, lockstep, ping-pong, lockstep, ...,
 ping-pong (``--repeats`` lockstep runs); each lockstep run is compared with the mean of the two
 ping-pongs around it, and the figures reported are the medians over the repeats (the single
-runs are listed too).
+runs are listed too). For reference, one more ping-pong sends CDR bytes both ways (raw
+subscriptions, ``Publisher.publish(bytes)``), the transport the nodes themselves use:
+``raw_pingpong_serialized_per_s`` and ``ratio_to_serialized``.
 
 ``--json`` prints one last line ``{"lockstep_steps_per_s": .., "raw_pingpong_per_s": .., "ratio": ..}``.
 Every process uses loopback-only discovery and a leased domain id.
@@ -33,8 +35,9 @@ from maglev_guideway.nodes import procs  # noqa: E402
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 
-def pong(executor_kind: str) -> int:
-    """The echo side of the ping-pong (a subprocess): JointState on ``ping`` back on ``pong``."""
+def pong(executor_kind: str, serialized: bool) -> int:
+    """The echo side of the ping-pong (a subprocess): JointState on ``ping`` back on ``pong``
+    (as message objects, or ``serialized``: raw subscription, the bytes published back)."""
     import rclpy
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -44,7 +47,7 @@ def pong(executor_kind: str) -> int:
     rclpy.init()
     node = Node("bench_pong")
     pub = node.create_publisher(JointState, "pong", STATE_QOS)
-    node.create_subscription(JointState, "ping", pub.publish, LOADS_QOS)
+    node.create_subscription(JointState, "ping", pub.publish, LOADS_QOS, raw=serialized)
     executor = make_executor(executor_kind)
     executor.add_node(node)
     spin_until(executor)
@@ -53,43 +56,48 @@ def pong(executor_kind: str) -> int:
     return 0
 
 
-def pingpong(env: dict[str, str], roundtrips: int, magnets: int, executor_kind: str) -> float:
-    """Round trips/s between this process and a pong subprocess (same QoS as the lockstep topics)."""
+def pingpong(env: dict[str, str], roundtrips: int, magnets: int, executor_kind: str,
+             serialized: bool = False) -> float:
+    """Round trips/s between this process and a pong subprocess (same QoS as the lockstep topics);
+    ``serialized``: both sides send and receive CDR bytes (raw subscriptions), as the nodes do."""
     import rclpy
     from rclpy.node import Node
+    from rclpy.serialization import serialize_message
     from rclpy.task import Future
     from sensor_msgs.msg import JointState
 
     from maglev_guideway.nodes.common import LOADS_QOS, STATE_SUB_QOS, make_executor
 
     os.environ.update(env)
-    proc = procs.start([sys.executable, __file__, "--pong", "--executor", executor_kind], env)
+    proc = procs.start([sys.executable, __file__, "--pong", "--executor", executor_kind]
+                       + (["--serialized"] if serialized else []), env)
     rclpy.init(domain_id=int(env["ROS_DOMAIN_ID"]))
     node = Node("bench_ping")
     pub = node.create_publisher(JointState, "ping", LOADS_QOS)
     msg = JointState(name=[f"m{j:02d}" for j in range(magnets)], position=[1.0] * magnets,
                      velocity=[27.78] * magnets, effort=[26880.0] * magnets)
+    payload: JointState | bytes = serialize_message(msg) if serialized else msg
     done = Future()
     count = [0]
     t0 = [0.0]
     warm = 200
 
-    def on_pong(_: JointState) -> None:
+    def on_pong(_: JointState | bytes) -> None:
         count[0] += 1
         if count[0] == warm:
             t0[0] = time.perf_counter()
         if count[0] == warm + roundtrips:
             done.set_result(time.perf_counter() - t0[0])
             return
-        pub.publish(msg)
+        pub.publish(payload)
 
-    node.create_subscription(JointState, "pong", on_pong, STATE_SUB_QOS)
+    node.create_subscription(JointState, "pong", on_pong, STATE_SUB_QOS, raw=serialized)
     executor = make_executor(executor_kind)
     executor.add_node(node)
     deadline = time.monotonic() + 20.0
     while (pub.get_subscription_count() == 0 or node.count_publishers("pong") == 0) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)
-    pub.publish(msg)
+    pub.publish(payload)
     while not done.done() and time.monotonic() < deadline + 60.0:
         executor.spin_once(timeout_sec=0.1)
     procs.stop(proc)
@@ -140,9 +148,10 @@ def main() -> int:
     parser.add_argument("--executor", default="events", choices=("events", "single"))
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
     parser.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--serialized", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        return pong(args.executor)
+        return pong(args.executor, args.serialized)
     work = Path(tempfile.mkdtemp(prefix="maglev_bench_"))
     repeats = max(1, args.repeats)
     with procs.allocate_domain_id() as lease:
@@ -152,6 +161,7 @@ def main() -> int:
         for _ in range(repeats):
             locks.append(lockstep(env, args.steps, work, args.executor))
             raws.append(pingpong(env, args.roundtrips, 1, args.executor))
+        serialized = pingpong(env, args.roundtrips, 1, args.executor, serialized=True)
         rt = realtime(env, args.realtime_s, work) if args.realtime_s > 0 else {}
     lock_rates = [lock["steps_per_s"] for lock in locks]
     raw_around = [0.5 * (raws[i] + raws[i + 1]) for i in range(repeats)]
@@ -160,6 +170,8 @@ def main() -> int:
         "lockstep_steps_per_s": statistics.median(lock_rates), "raw_pingpong_per_s": statistics.median(raw_around),
         "ratio": statistics.median(ratios), "repeats": repeats,
         "lockstep_runs_steps_per_s": lock_rates, "raw_pingpong_runs_per_s": raws, "ratio_runs": ratios,
+        "raw_pingpong_serialized_per_s": serialized,
+        "ratio_to_serialized": statistics.median(lock_rates) / serialized,
         "lockstep_steps": locks[-1]["steps"], "executor": args.executor,
         "load_average_1min": os.getloadavg()[0],
     }
