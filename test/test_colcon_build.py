@@ -60,10 +60,12 @@ def test_install_tree_has_what_ros2_run_needs(workspace: Path) -> None:
 
 def test_installed_command_runs_from_the_install_space(workspace: Path) -> None:
     script = (". install/local_setup.sh && "
+              "python3 -c 'from maglev_guideway.model import kernels; assert kernels.compiled, \"kernels not built\"' && "
               "python3 -c 'import maglev_guideway; print(maglev_guideway.__file__)' && "
               "install/maglev_guideway/lib/maglev_guideway/maglev-guideway frequencies --json --count 3")
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop("PYTHONPATH", None)
+    env.pop("MAGLEV_GUIDEWAY_KERNELS", None)     # the install space's own kernels, whatever this run uses
     proc = subprocess.run(["sh", "-c", script], cwd=workspace, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     location, payload = proc.stdout.strip().splitlines()[-2:]
