@@ -36,8 +36,6 @@ ComplexArray = NDArray[np.complex128]
 MAX_EIGENVECTOR_CONDITION = 1e8
 #: Block length of the blocked scan (time steps); a segment is BLOCK² steps.
 BLOCK = 32
-#: Modal states (complex) held at once by the compiled scan: runs are processed in chunks.
-STATES_PER_CHUNK = 1 << 20
 
 
 @dataclass(frozen=True)
