@@ -24,7 +24,7 @@ import scipy.linalg
 
 from . import kernels
 from .loads import LoadPatches
-from .structure import FloatArray, LinearGuideway, ModalGuideway
+from .structure import FloatArray, LinearGuideway, ModalGuideway, loaded_coordinates
 
 
 def state_matrix(guideway: LinearGuideway, mass_inverse: FloatArray | None = None) -> FloatArray:
@@ -158,7 +158,7 @@ class ExactStepper(Stepper):
                  discretisation: ExactDiscretisation | None = None, compiled: bool = True) -> None:
         n = guideway.M.shape[0]
         b = guideway.load_input
-        self._loaded = np.flatnonzero(np.any(b != 0.0, axis=1))
+        self._loaded = loaded_coordinates(b)
         nl = self._loaded.size
         self._work = np.zeros(2 * n + 2 * nl)      # [q; q̇; f_k; f_{k+1}]: the state lives here
         self._forces = self._work[2 * n:].reshape(2, nl)
@@ -224,9 +224,7 @@ class ExactStepper(Stepper):
         if self._kernel is not None:
             self._both[0], self._both[1] = s0, s1
             self._kernel.advance_state(self._update_t, self._load_rows, self._work, self._both)
-            self._features = self._both[1]
-            self.time += self.dt
-            self.steps += 1
+            self._stepped(self._both[1])
             return
         np.dot(np.stack((s0, s1)), self._load_rows, out=self._forces)
         self._advance_state(s1)
@@ -242,9 +240,7 @@ class ExactStepper(Stepper):
                 self._kernel.exact_step(self._update_t, self._load_rows, self._work, self._both,
                                         *(np.ascontiguousarray(a, dtype=float) for a in arrays),
                                         self.dt, self.guideway.span_length)
-            self._features = self._both[1]
-            self.time += self.dt
-            self.steps += 1
+            self._stepped(self._both[1])
             return
         if loads.count:
             s = self.features_across_step(loads)
@@ -256,6 +252,10 @@ class ExactStepper(Stepper):
 
     def _advance_state(self, s1: FloatArray) -> None:
         self._work[: 2 * self.n_dof] = self._update.dot(self._work)
+        self._stepped(s1)
+
+    def _stepped(self, s1: FloatArray) -> None:
+        """After an update of the state: the loads now applied are s1, time and count move on."""
         self._features = s1
         self.time += self.dt
         self.steps += 1

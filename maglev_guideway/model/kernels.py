@@ -17,9 +17,7 @@ from types import ModuleType
 
 import numpy as np
 
-from .chebyshev import chebyshev_polynomials, clip_to
-
-FloatArray = np.ndarray
+from .chebyshev import FloatArray, chebyshev_polynomials, clip_to
 
 
 def _load() -> ModuleType | None:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from . import kernels
 from .integrators import ExactDiscretisation, state_matrix
-from .structure import FloatArray, LinearGuideway
+from .structure import FloatArray, LinearGuideway, loaded_coordinates
 
 ComplexArray = NDArray[np.complex128]
 
@@ -92,7 +92,7 @@ class ModalBasis:
         load_real[:, 0::2] = b.real.T
         load_real[:, 1::2] = b.imag.T
         b_f = guideway.load_input
-        loaded = np.flatnonzero(np.any(b_f != 0.0, axis=1))
+        loaded = loaded_coordinates(b_f)
         n_features, n_loaded, width = b_f.shape[1], loaded.size, load_real.shape[1]
         if n_loaded * (n_features + width) < n_features * width:
             factors = (np.ascontiguousarray(b_f[loaded].T), np.ascontiguousarray(load_real[loaded]))
@@ -300,29 +300,29 @@ def exact_response(guideway: LinearGuideway, dt: float, forces: FloatArray | For
     else:
         f = np.asarray(forces, dtype=float)
         history, rows = (lambda k0, k1: f[k0:k1]), f.shape[0]
-    if inputs == "features":
-        feature_history = history
-        history = lambda k0, k1: feature_history(k0, k1) @ guideway.load_input.T  # noqa: E731
+    features = inputs == "features"
     steps = rows - 1 if steps is None else int(steps)
     basis = basis if basis is not None else ModalBasis.of(guideway, outputs)
     if basis is None:
+        loads = history(0, min(rows, steps + 1))
         full = np.zeros((steps + 1, guideway.M.shape[0]))
-        full[: min(rows, steps + 1)] = history(0, min(rows, steps + 1))
+        full[: loads.shape[0]] = loads @ guideway.load_input.T if features else loads
         return sequential_response(guideway, dt, full, outputs)
-    modal = basis.modal_feature_forces if inputs == "features" else basis.modal_forces
-    source = feature_history if inputs == "features" else history
+    modal = basis.modal_feature_forces if features else basis.modal_forces
     poles, h0, h1 = discrete if discrete is not None else basis.discretise(np.array([float(dt)]))
-    driven = min(rows, steps)                       # steps with a force at their start
     if kernels.compiled is None:
-        g = modal(source(0, min(rows, steps + 1)))
+        g = modal(history(0, min(rows, steps + 1)))
         return modal_scan(poles, g[None], (h0, h1), steps, basis.outputs)[0].T
     y = np.empty((1, basis.outputs.shape[0], steps + 1))
     y[:, :, 0] = 0.0
     state = np.zeros(poles.shape, dtype=np.complex128)
     k0 = 0
-    while k0 < steps:
-        k1 = min(k0 + PIECE, steps) if k0 < driven else steps
-        g = modal(source(k0, min(rows, k1 + 1))) if k0 < driven else np.zeros((0, basis.size), complex)
+    while k0 < min(rows, steps):                    # pieces with loads (rows k0 … k1 for the hold)
+        k1 = min(k0 + PIECE, steps)
+        g = modal(history(k0, min(rows, k1 + 1)))
         _compiled_outputs(poles, (h0, h1), g[None], basis.outputs, state, y, k0, k1 - k0)
         k0 = k1
+    if k0 < steps:                                  # the free vibration after the last load
+        _compiled_outputs(poles, (h0, h1), np.zeros((1, 0, basis.size), complex), basis.outputs, state, y,
+                          k0, steps - k0)
     return y[0].T

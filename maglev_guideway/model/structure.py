@@ -88,6 +88,12 @@ class DeckBasis:
         return self._integral_series
 
 
+def loaded_coordinates(load_input: FloatArray) -> NDArray[np.intp]:
+    """The generalised coordinates a load can reach: the rows of ``load_input`` (B_f) that are not
+    all zero (the loaded deck's, for the modal formulations)."""
+    return np.flatnonzero(np.any(np.asarray(load_input) != 0.0, axis=1))
+
+
 def clip_patches(lo: ArrayLike, hi: ArrayLike, length: float) -> tuple[FloatArray, FloatArray]:
     """The on-span part [max(lo, 0), min(hi, L)] of patches (empty where the patch is off)."""
     lo_c = clip_to(np.asarray(lo, dtype=float), 0.0, length)
