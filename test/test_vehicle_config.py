@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from maglev_guideway.model.parameters import flatten
 from maglev_guideway.vehicle import (
     VehicleConfigError,
     VehicleModel,
@@ -79,17 +80,6 @@ def test_ems_config_weight_matches_the_paper_load() -> None:
 def test_dotted_keys_equal_nested_keys() -> None:
     """rclpy hands parameters out with dotted names; both forms give the same parameters."""
     nested = _ems_dict()
-
-    def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for k, v in d.items():
-            key = f"{prefix}{k}"
-            if isinstance(v, dict):
-                out.update(flatten(v, key + "."))
-            else:
-                out[key] = v
-        return out
-
     assert params_from_dict(flatten(nested)) == params_from_dict(nested)
 
 

@@ -16,11 +16,11 @@ EXIT_USAGE = 2
 
 def add_config_arguments(parser: argparse.ArgumentParser,
                          set_help: str = "override a configuration key, e.g. --set model.formulation=bridge_only "
-                                         "(repeatable)") -> None:
+                                         "(repeatable)",
+                         config_help: str = "parameter YAML (guideway_node: ros__parameters: ...); default: the "
+                                            "shipped config/guideway.yaml (the paper's case)") -> None:
     """--config F (a ROS parameter YAML) and repeated --set key=value."""
-    parser.add_argument("--config", type=Path, default=None,
-                        help="parameter YAML (guideway_node: ros__parameters: ...); default: the shipped "
-                             "config/guideway.yaml (the paper's case)")
+    parser.add_argument("--config", type=Path, default=None, help=config_help)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
 
 

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from .common import fail, print_json
+from .common import add_config_arguments, fail, print_json
 
 __all__ = ["register", "run", "run_analyze"]
 
@@ -133,10 +133,9 @@ run_analyze: Callable[[argparse.Namespace], int] = _guard("analyze", _analyze)
 
 
 def _add_parameter_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", type=Path, default=None,
-                   help="parameter YAML replacing the parameters stored in the bag")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a model key (or magnets.length, m) of the bag's parameters (repeatable)")
+    add_config_arguments(p, set_help="override a model key (or magnets.length, m) of the bag's parameters "
+                                     "(repeatable)",
+                         config_help="parameter YAML replacing the parameters stored in the bag")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

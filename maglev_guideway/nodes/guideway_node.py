@@ -36,12 +36,10 @@ The node contains no physics: see :mod:`.guideway_core`.
 """
 from __future__ import annotations
 
-import json
 import sys
 import threading
 import time
 from collections import Counter, deque
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -60,7 +58,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..model import ConfigError, from_flat, to_flat
 from . import recording
-from ..jsonsafe import finite_json
+from ..jsonsafe import write_json_atomically
 from .common import (CLOCK_QOS, DIAGNOSTICS_QOS, LOADS_QOS, PROFILE_QOS, SERIES_QOS, STATE_QOS,
                      ThrottledLog, guarded, ns_to_stamp, percentile, seconds_to_ns,
                      run_node)
@@ -649,11 +647,7 @@ class GuidewayNode(Node):
         if self.summary_path:
             with self._lock:
                 stats = self.stats()
-            path = Path(self.summary_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            tmp.write_text(json.dumps(finite_json(stats), indent=1))
-            tmp.replace(path)
+            write_json_atomically(self.summary_path, stats)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -27,12 +27,10 @@ The node contains no physics: everything is :class:`maglev_guideway.vehicle.Vehi
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import time
 from collections import Counter
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -43,6 +41,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from ..jsonsafe import write_json_atomically
 from ..vehicle import VehicleConfigError, VehicleModel, VehicleParams, params_from_dict
 from .common import LOADS_QOS, SERIES_QOS, STATE_SUB_QOS, ThrottledLog, guarded, run_node, seconds_to_ns
 from .params import NodeParam, declare
@@ -330,12 +329,7 @@ class VehicleNode(Node):
         can be lost by leaving; no wait_for_all_acked, which here always ran into its timeout.)"""
         summary = self.summary()
         if self.summary_path:
-            path = Path(self.summary_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(path.suffix + ".tmp")
-            tmp.write_text(json.dumps({k: (v if not isinstance(v, float) or math.isfinite(v) else None)
-                                       for k, v in summary.items()}, indent=1))
-            tmp.replace(path)
+            write_json_atomically(self.summary_path, summary)
         return None
 
 
