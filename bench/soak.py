@@ -5,10 +5,12 @@ Prints, and with --json as the last line: the resident memory (RSS) of both node
 guideway's RSS gained by mapping over the same span (``[heap]``, ``[anon]``, files: from
 /proc/PID/smaps), the fraction of the guideway's steps published, its lateness percentiles per
 minute (p50, p99, p99.9), after the first minute the share of wall time its busiest thread (the
-realtime stepping) ran on a CPU and the share it was runnable but waited for a free core
+main thread, which steps and takes the loads) ran on a CPU and the share it was runnable but waited for a free core
 (/proc/PID/task/TID/schedstat: the machine's part of the lateness), the 1-minute load
 average, and a check of the bag with an independent reader (``rosbags``: every message of
-metadata.yaml read back). DDS stays on loopback with a leased domain id.
+metadata.yaml read back). DDS stays on loopback with a leased domain id. Beside the nodes, for
+the same wall time, an empty loop on the same 1 ms schedule measures the machine's own floor of
+the lateness (``machine_floor``: the wake-up latency that no step can remove).
 
     python bench/soak.py --duration 300                 # the 5-minute soak of the issue
     python bench/soak.py --duration 60 --vehicle-config config/vehicle_ems.yaml   # refused at 1 kHz: see --help
@@ -29,6 +31,7 @@ import json
 import os
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -68,6 +71,33 @@ def snapshots():
 threading.Thread(target=snapshots, name="soak_tracemalloc", daemon=True).start()
 sys.argv = ["guideway_node", *sys.argv[4:]]
 runpy.run_module("maglev_guideway.nodes.guideway_node", run_name="__main__", alter_sys=True)
+"""
+
+
+#: ``python -c FLOOR_PROBE DURATION``: the machine's own floor of the realtime lateness. An empty
+#: loop on the nodes' schedule (deadline_k = t0 + k·1 ms, ``time.sleep`` to each, the lateness of
+#: each wake-up), run beside the nodes for the same wall time. What a step does not change is in
+#: it: the kernel's and the hypervisor's wake-up latency, and the cores the nodes leave free.
+#: Prints one line of JSON: p50, p99, p99.9 and max lateness (ms) and the fraction over 1 ms.
+FLOOR_PROBE = r"""
+import json, sys, time
+duration, period, late = float(sys.argv[1]), 1e-3, []
+t0 = time.monotonic()
+k = 0
+while True:
+    k += 1
+    deadline = t0 + k * period
+    delay = deadline - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+    now = time.monotonic()
+    late.append(now - deadline)
+    if now - t0 > duration:
+        break
+late.sort()
+q = lambda p: 1e3 * late[min(len(late) - 1, int(p / 100 * len(late)))]
+print(json.dumps({"steps": len(late), "p50_ms": q(50), "p99_ms": q(99), "p999_ms": q(99.9),
+                  "max_ms": 1e3 * late[-1], "over_1ms_fraction": sum(x > 1e-3 for x in late) / len(late)}))
 """
 
 
@@ -126,7 +156,7 @@ def mapping_growth(before: dict[str, int], after: dict[str, int], top: int = 6) 
 def busiest_thread_shares(first: tuple[float, dict[int, tuple[float, float]]],
                           last: tuple[float, dict[int, tuple[float, float]]]) -> dict[str, float]:
     """Between two :func:`thread_schedstat` readings (with their times): the fraction of wall time
-    the busiest thread (the guideway's: its realtime stepping thread) ran on a CPU and the
+    the busiest thread (the guideway's main thread: it steps and takes the loads) ran on a CPU and the
     fraction it was runnable but waited for a core."""
     (t0, before), (t1, after) = first, last
     deltas = {tid: (c - before[tid][0], w - before[tid][1]) for tid, (c, w) in after.items() if tid in before}
@@ -238,6 +268,8 @@ def main() -> int:
         vehicle = None if args.no_vehicle else procs.start(procs.node_command("vehicle_node", [
             "--params-file", str(args.vehicle_config), "-p", "mode:=realtime", "-p", "speed:=0.0",
             "-p", "start_position:=12.0", "-p", "end_position:=1.0e5"]), env, work / "vehicle.log")
+        floor = subprocess.Popen([sys.executable, "-c", FLOOR_PROBE, repr(max(1.0, args.duration - 2.0))],
+                                 stdout=subprocess.PIPE, text=True)
         t0 = time.monotonic()
         samples: dict[str, list[tuple[float, float]]] = {"guideway": [], "vehicle": []}
         maps: list[dict[str, int]] = []      # the guideway's RSS by mapping after the first minute, and at the end
@@ -253,6 +285,11 @@ def main() -> int:
             time.sleep(min(args.sample_s, max(0.0, args.duration - t)))
         if maps:
             maps.append(rss_by_mapping(guideway.pid))
+        try:
+            floor_out = floor.communicate(timeout=30.0)[0]
+        except subprocess.TimeoutExpired:
+            floor.kill()
+            floor_out = floor.communicate()[0]
         vehicle_rc = procs.stop(vehicle) if vehicle is not None else None
         guideway_rc = procs.stop(guideway)
     if not summary.exists():
@@ -273,6 +310,7 @@ def main() -> int:
         "rss_growth_guideway_by_mapping_kb": mapping_growth(*maps) if len(maps) == 2 else None,
         **(busiest_thread_shares(sched[0], sched[-1]) if len(sched) >= 2 else {}),
         "load_average_1min": os.getloadavg()[0],
+        "machine_floor": json.loads(floor_out.strip().splitlines()[-1]) if floor_out.strip() else None,
     }
     if not args.no_record:
         result.update(check_bag(bag))

@@ -18,8 +18,9 @@
   (:mod:`maglev_guideway.nodes.procs`): the fraction of its steps the node published
   (``published_fraction`` of its summary: published / (steps + skipped + behind)), its
   overruns, skipped steps and lateness percentiles, and the machine's load average (the machine
-  is shared: the node's lateness is partly other processes' CPU), and the CPU time its stepping
-  thread took a step (/proc: the busiest thread but the main one). ``--record`` also records the
+  is shared: the node's lateness is partly other processes' CPU), and the CPU time its realtime
+  loop took a step (``realtime_cpu_us_per_step`` of its summary: the thread that steps and runs
+  the callbacks between the steps). ``--record`` also records the
   default topics (the 200 probes every step); ``--baseline`` first runs the single span the same
   way, for what the machine gives a node at the time; ``--node-only`` skips the in-process figures.
 
@@ -153,7 +154,6 @@ def measure_node(spans: int, seconds: float, record: bool, drive_spans: int | No
         t0 = time.monotonic()
         vehicle_rc = procs.wait_exit(car, seconds)
         wall = time.monotonic() - t0
-        cpu = busiest_thread_cpu_s(guideway.pid)    # the realtime stepping thread
         if vehicle_rc is None:
             vehicle_rc = procs.stop(car)
         guideway_rc = procs.stop(guideway)
@@ -164,28 +164,10 @@ def measure_node(spans: int, seconds: float, record: bool, drive_spans: int | No
         gw = json.loads(summary.read_text())
     keys = ("steps", "expected_steps", "published", "published_fraction", "skipped_steps", "overruns",
             "load_timeouts", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms", "sim_time_s")
-    steps = gw.get("steps") or 0
     return {"spans": spans, "record": record, "wall_s": wall, "guideway_exit": guideway_rc, "vehicle_exit": vehicle_rc,
             **{k: gw.get(k) for k in keys}, "probes": len(gw.get("probe_peaks", {})),
-            "step_thread_cpu_s": cpu, "step_thread_cpu_us_per_step": 1e6 * cpu / steps if steps else float("nan"),
+            "loop_cpu_us_per_step": gw.get("realtime_cpu_us_per_step", float("nan")),
             "load_average": list(load), "cpus": os.cpu_count()}
-
-
-def busiest_thread_cpu_s(pid: int) -> float:
-    """CPU time (user + system, s) of the busiest thread of process ``pid`` other than its main
-    thread (which imports, builds the model and runs the executor): guideway_node's realtime
-    stepping thread (/proc/PID/task/TID/stat); NaN if there is none."""
-    best = float("nan")
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        if task.name == str(pid):
-            continue
-        try:
-            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-        best = cpu if not best >= cpu else best
-    return best
 
 
 def main() -> None:
@@ -210,7 +192,7 @@ def main() -> None:
                   f"({100 * (run['published_fraction'] or 0.0):.2f} %), {run['skipped_steps']} skipped, "
                   f"{run['overruns']} overruns, lateness p50 {run['lateness_p50_ms']:.3f} ms, "
                   f"p99 {run['lateness_p99_ms']:.3f} ms, max {run['lateness_max_ms']:.1f} ms over {run['wall_s']:.0f} s; "
-                  f"its stepping thread's CPU {run['step_thread_cpu_us_per_step']:.0f} µs a step; "
+                  f"its realtime loop's CPU {run['loop_cpu_us_per_step']:.0f} µs a step (callbacks included); "
                   f"load average {' '.join(f'{x:.2f}' for x in run['load_average'])} on {run['cpus']} CPUs")
         node = runs[-1]
         if args.baseline:

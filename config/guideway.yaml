@@ -53,7 +53,7 @@
       camber: 0.0                  # m, span: camber per span (> 0 sags)
       pier_offsets: [0.0]          # m, span: offsets at the piers x = k L, cycled
       joint_step: 0.0              # m, span: step at each joint
-      spans: 1                     # span: spans from x = 0 carrying the span effects
+      spans: 0                     # span: spans from x = 0 carrying the span effects (0: every span of the line)
     # ---- guideway_node only (not model keys; the model's loader accepts exactly these). Contract and policies:
     # ---- msg_schemas/README.md. "runtime": may be changed with `ros2 param set` while running.
     mode: lockstep                 # lockstep: owns /clock, steps when the loads stamped t_k arrive | realtime: steady clock

@@ -347,9 +347,9 @@ def _write_to_a_stalled_disk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     messages accepted and the longest write() call (s)."""
     real = BagWriter._process
 
-    def slow(self, t, ns, data):  # a stalled disk
+    def slow(self, t, ns, data, clean):  # a stalled disk
         time.sleep(0.002)
-        real(self, t, ns, data)
+        real(self, t, ns, data, clean)
 
     monkeypatch.setattr(BagWriter, "_process", slow)
     w = BagWriter(tmp_path / "q", {"/js": JOINT_STATE}, max_queue=50)

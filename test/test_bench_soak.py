@@ -1,8 +1,11 @@
 """bench/soak.py's readings of a process (no ROS, no soak): RSS by mapping adds up to the RSS,
-the busiest thread's CPU and run-queue shares, the tracemalloc hook is valid Python, and the
-traced-growth report reads its own snapshots."""
+the busiest thread's CPU and run-queue shares, the tracemalloc hook is valid Python, the
+machine-floor probe reports its percentiles, and the traced-growth report reads its own
+snapshots."""
 from __future__ import annotations
 
+import json
+import subprocess
 import sys
 import threading
 import time
@@ -64,6 +67,17 @@ def test_the_busiest_thread_is_found_with_its_cpu_time() -> None:
 
 def test_the_tracemalloc_hook_compiles() -> None:
     compile(soak.TRACE_HOOK, "TRACE_HOOK", "exec")
+
+
+def test_the_machine_floor_probe_reports_its_percentiles() -> None:
+    """The probe of the machine's own wake-up latency runs and reports ordered percentiles
+    (their values are the machine's: not asserted)."""
+    out = subprocess.run([sys.executable, "-c", soak.FLOOR_PROBE, "0.3"], capture_output=True, text=True,
+                         timeout=30, check=True).stdout
+    floor = json.loads(out.strip().splitlines()[-1])
+    assert 10 <= floor["steps"] <= 302
+    assert 0.0 <= floor["p50_ms"] <= floor["p99_ms"] <= floor["p999_ms"] <= floor["max_ms"]
+    assert 0.0 <= floor["over_1ms_fraction"] <= 1.0
 
 
 def test_trace_report_names_the_site_that_grew(tmp_path: Path) -> None:

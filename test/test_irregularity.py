@@ -207,7 +207,7 @@ def test_missing_csv_names_the_key(tmp_path: Path) -> None:
     ({"irregularity.type": "psd", "irregularity.psd.preset": "german_low", "irregularity.psd.A": 1e-6},
      "irregularity.psd.A"),
     ({"irregularity.type": "span", "irregularity.pier_offsets": "a"}, "irregularity.pier_offsets"),
-    ({"irregularity.type": "span", "irregularity.spans": 0}, "irregularity.spans"),
+    ({"irregularity.type": "span", "irregularity.spans": -1}, "irregularity.spans"),
     ({"irregularity.type": "psd", "irregularity.seed": 1.5}, "irregularity.seed"),
 ])
 def test_bad_keys_raise_naming_the_key(values: dict, match: str) -> None:
@@ -267,3 +267,17 @@ def test_magnet_readout_groups_footprints_and_adds_the_transport_rate() -> None:
     assert MagnetReadout(NoIrregularity(), [1.0]).is_zero
     with pytest.raises(ConfigError, match="footprint"):
         MagnetReadout(profile, [-1.0])
+
+
+def test_span_effects_cover_the_guideways_spans_unless_told() -> None:
+    """``irregularity.spans`` 0 (the default) follows the model key ``spans``: a camber on a
+    three-span line sags every span, not only the first; an explicit count still rules."""
+    keys = {"irregularity.type": "span", "irregularity.camber": 2e-3}
+    mids = 24.0 * (np.arange(3) + 0.5)
+    assert np.allclose(profile_from_flat(keys, 24.0, spans=3).value(mids), 2e-3, rtol=1e-12)
+    assert np.allclose(profile_from_flat({**keys, "irregularity.spans": 1}, 24.0, spans=3).value(mids),
+                       [2e-3, 0.0, 0.0], rtol=1e-12, atol=0.0)
+    from maglev_guideway.model import load_config
+    from maglev_guideway.model.rail import irregularity_profile
+    params = load_config(None, {"spans": 3, **keys})
+    assert np.allclose(irregularity_profile(params).value(mids), 2e-3, rtol=1e-12)

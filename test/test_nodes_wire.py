@@ -48,6 +48,7 @@ def test_encoding_is_rclpys_serialization_cleaned_and_decodes_back(frame, names,
     msg = rclpy_message(frame, names, p, v, e, stamp_ns)
     data = JointStateEncoder(frame).encode(stamp_ns, names, np.array(p, dtype=float), v, e)
     assert data == CLEAN_JS(serialize_message(msg))         # what the recorder stores, byte for byte
+    assert CLEAN_JS(data) == data     # already clean: the node records its own encodings with clean=False
     for decoded in (decode_joint_state(data), decode_joint_state(serialize_message(msg))):
         assert (decoded.stamp_ns, decoded.frame_id, decoded.name) == (stamp_ns, frame, names)
         assert same(decoded.position, p) and same(decoded.velocity, v) and same(decoded.effort, e)
@@ -56,7 +57,8 @@ def test_encoding_is_rclpys_serialization_cleaned_and_decodes_back(frame, names,
 
 
 def test_clock_encoding():
-    assert encode_clock(5_000_000_007) == CLEAN_CLOCK(serialize_message(Clock(clock=Time(sec=5, nanosec=7))))
+    data = encode_clock(5_000_000_007)
+    assert data == CLEAN_CLOCK(serialize_message(Clock(clock=Time(sec=5, nanosec=7)))) == CLEAN_CLOCK(data)
 
 
 def test_decoder_with_a_remembered_layout_equals_the_general_decoder():

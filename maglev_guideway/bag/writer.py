@@ -163,7 +163,7 @@ class BagWriter:
             self._topic_list.append(topic)
 
         # producer side (caller threads)
-        self._queue: deque[tuple[_Topic, int, bytes]] = deque()
+        self._queue: deque[tuple[_Topic, int, bytes, bool]] = deque()
         self._plock = threading.Lock()
         self._handed = 0
         self._handed_bytes = 0
@@ -250,7 +250,7 @@ class BagWriter:
         """``{topic: type name}``."""
         return {t.name: t.spec_type for t in self._topic_list}
 
-    def write(self, topic: str, sim_time_ns: int, message: Any) -> bool:
+    def write(self, topic: str, sim_time_ns: int, message: Any, clean: bool = True) -> bool:
         """Hand one message over for recording; never blocks, never raises for I/O.
 
         Args:
@@ -260,6 +260,9 @@ class BagWriter:
                 ``rclpy.serialization.serialize_message``), an ``rclpy`` message object of the
                 topic's type (serialized here), or any object/dict with the type's fields
                 (encoded here with mcap-ros2-support, slower).
+            clean: False for CDR bytes of this project's own encoders (:mod:`..nodes.wire`:
+                exact length, padding zeroed): written as they are, without the check and
+                clean-up that bytes from elsewhere get (:mod:`.cdr`).
 
         Returns:
             ``True`` if queued, ``False`` if dropped (queue full, writer failed or closed).
@@ -296,7 +299,7 @@ class BagWriter:
                         and self._handed_bytes - self._taken_bytes + n <= self._max_queue_bytes):
                     self._handed += 1
                     self._handed_bytes += n
-                    self._queue.append((t, ns, data))
+                    self._queue.append((t, ns, data, clean))
                     return True
                 if not self._wait_when_full:
                     self._dropped += 1
@@ -516,9 +519,9 @@ class BagWriter:
     # the writer thread
     # ------------------------------------------------------------------------------------
 
-    def _process(self, t: _Topic, ns: int, data: bytes) -> None:
+    def _process(self, t: _Topic, ns: int, data: bytes, clean: bool) -> None:
         cleaner = t.cleaner
-        if cleaner is not None:
+        if clean and cleaner is not None:
             try:
                 data = cleaner.clean(data)
             except CdrError as exc:
@@ -548,11 +551,11 @@ class BagWriter:
         clock = time.perf_counter
         t_yield = clock() + _YIELD_AFTER
         while q:
-            t, ns, data = q.popleft()
+            t, ns, data, clean = q.popleft()
             self._taken += 1
             self._taken_bytes += len(data)
             if self._error is None:
-                self._process(t, ns, data)
+                self._process(t, ns, data, clean)
             else:
                 self._dropped_late += 1
             n += 1

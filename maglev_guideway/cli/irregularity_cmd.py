@@ -44,8 +44,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def irregularity_inputs(config: Path | None, sets: list[str]) -> tuple[dict[str, Any], float]:
-    """(the irregularity.* values of the file and --set, span_length) for :func:`profile_from_flat`.
+def irregularity_inputs(config: Path | None, sets: list[str]) -> tuple[dict[str, Any], float, int]:
+    """(the irregularity.* values of the file and --set, span_length, spans) for
+    :func:`profile_from_flat`.
 
     A relative ``irregularity.file`` from the parameter file is made relative to the file's folder;
     one from ``--set`` stays relative to the working directory.
@@ -59,7 +60,7 @@ def irregularity_inputs(config: Path | None, sets: list[str]) -> tuple[dict[str,
     irr_overrides = {k: v for k, v in overrides.items() if k.startswith("irregularity.")}
     model_overrides = {k: v for k, v in overrides.items() if not k.startswith("irregularity.")}
     params = load_config(config, model_overrides, extra_prefixes=("irregularity.",))
-    return {**file_values, **irr_overrides}, params.span_length
+    return {**file_values, **irr_overrides}, params.span_length, params.spans
 
 
 def _spectral_part(profile: IrregularityProfile) -> SpectralIrregularity | None:
@@ -75,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
     """Sample, write and summarise the profile."""
     if not (args.length > 0.0 and math.isfinite(args.length)):
         return fail(f"--length: invalid value {args.length!r}; allowed: a number > 0 [m]", "irregularity")
-    values, span_length = irregularity_inputs(args.config, args.set)
-    profile = profile_from_flat(values, span_length)
+    values, span_length, spans = irregularity_inputs(args.config, args.set)
+    profile = profile_from_flat(values, span_length, spans=spans)
     dx = sample_spacing(values)
     n = int(math.floor(args.length / dx + 1e-9)) + 1
     if n > MAX_SAMPLES:

@@ -68,7 +68,8 @@ class StructuralReadout(Protocol):
 
 
 def irregularity_profile(params: GuidewayParameters) -> IrregularityProfile:
-    """u(x) of the ``irregularity.*`` keys of ``params`` (span effects on ``span_length``).
+    """u(x) of the ``irregularity.*`` keys of ``params`` (span effects on ``span_length``, over
+    every span of the line unless ``irregularity.spans`` says otherwise).
 
     A relative ``irregularity.file`` is relative to the working directory here
     (:func:`~.parameters.load_config` has made a parameter file's one absolute).
@@ -76,7 +77,7 @@ def irregularity_profile(params: GuidewayParameters) -> IrregularityProfile:
     Raises:
         ConfigError: naming the key, the value and the allowed range (or the CSV file and line).
     """
-    return profile_from_flat(params.irregularity_values(), params.span_length)
+    return profile_from_flat(params.irregularity_values(), params.span_length, spans=params.spans)
 
 
 def magnet_irregularity(params: GuidewayParameters, magnet_length: float,

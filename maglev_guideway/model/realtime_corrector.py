@@ -559,10 +559,15 @@ class LoadPlan:
     def add(self, step: int, force: ArrayLike) -> None:
         """The loads stamped t_step (N per magnet) have arrived. At most 4·keep are kept (the
         oldest go first): loads stamped far ahead of the guideway's step (its schedule skipped)
-        must not pile up."""
-        self._loads[int(step)] = np.asarray(force, dtype=float).copy()
+        must not pile up. The dict is kept in step order, so that the node's loads, which come in
+        order (it rejects older stamps as ``stamp_order``), cost O(1) each."""
+        step = int(step)
+        in_order = not self._loads or step >= next(reversed(self._loads))
+        self._loads[step] = np.asarray(force, dtype=float).copy()
+        if not in_order:
+            self._loads = dict(sorted(self._loads.items()))
         while len(self._loads) > 4 * self.keep:
-            del self._loads[min(self._loads)]
+            del self._loads[next(iter(self._loads))]
 
     def end_force(self, step: int, current: ArrayLike) -> FloatArray:
         """N, the force at t_step (the end of the step t_{step−1} → t_step); ``current``: the

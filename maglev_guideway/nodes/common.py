@@ -5,6 +5,7 @@ Nothing here knows about the physics. The QoS of every topic comes from the topi
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -130,6 +131,41 @@ def spin_until(executor: Executor, done: Callable[[], bool] = lambda: False, per
         return "shutdown"
 
 
+class SpinningSleep:
+    """``sleep(delay) -> stop?`` for a realtime schedule that steps in the executor's thread: the
+    wait for the next deadline spins the executor, so the callbacks (the other node's messages,
+    services, timers) run between the steps, in the same thread.
+
+    One thread for both, rather than a stepping thread beside the executor's: with two nodes on
+    two cores, the two threads of one process took turns at the GIL and at the node's lock,
+    which the stepping thread held for each whole step. The guideway's loads callback then took
+    1.4–1.8 ms on average (mostly waiting for the lock; 0.15 ms in one thread), fewer than half
+    of the vehicle's loads were taken, and the 1 kHz schedule fell 0.1–0.25 s behind
+    (``bench/soak.py``). A step is now late by the callback running at its deadline plus the
+    machine's own wake-up latency (the soak's ``machine_floor``).
+
+    Args:
+        executor: the node's executor.
+        stop: true when the waiting must end (the node is done, SIGINT/SIGTERM, shutdown).
+    """
+
+    def __init__(self, executor: Executor, stop: Callable[[], bool]) -> None:
+        self.executor = executor
+        self.stop = stop
+
+    def __call__(self, delay: float) -> bool:
+        """Spin for ``delay`` s (at least once, without blocking, when it is ≤ 0); True to stop."""
+        end = time.monotonic() + delay
+        left = delay
+        while True:
+            if self.stop():
+                return True
+            self.executor.spin_once(timeout_sec=max(0.0, left))
+            left = end - time.monotonic()
+            if left <= 0.0:
+                return self.stop()
+
+
 def params_file_problem(args: Sequence[str]) -> str:
     """'' if every ``--params-file`` of a ROS command line is a readable file, else the reason
     (rcl would fail with a traceback-like message deep in ``rclpy.init``)."""
@@ -169,6 +205,11 @@ def run_node(name: str, make_node: Callable[[], Any], config_errors: tuple[type[
 
     Returns:
         0 when finished or stopped by SIGINT/SIGTERM, 2 on a bad configuration.
+
+    A node whose ``realtime_loop`` attribute is not None steps in this thread:
+    ``realtime_loop(sleep)`` runs until ``sleep`` (a :class:`SpinningSleep`) says stop, and the
+    executor is spun inside its waits. After start-up the heap is frozen (:func:`freeze_heap`)
+    and the GIL switch interval shortened (:data:`GIL_SWITCH_INTERVAL`).
     """
     args = list(sys.argv if argv is None else argv)
     own = args[1:args.index("--ros-args")] if "--ros-args" in args else args[1:]
@@ -188,14 +229,42 @@ def run_node(name: str, make_node: Callable[[], Any], config_errors: tuple[type[
         return _run(name, make_node, config_errors, finished, describe, stop)
 
 
+def freeze_heap() -> None:
+    """Move every object alive after start-up (the imported modules, the model's operators)
+    out of the cyclic garbage collector's reach (:func:`gc.freeze`).
+
+    A node allocates short-lived objects at every step; each time the collector's oldest
+    generation is due it walks the whole heap, some 85 000 tracked objects once numpy, scipy,
+    rclpy and the package are imported, holding the GIL: 0.1–0.3 s on this project's 2-core
+    machine, hundreds of steps of a 1 kHz realtime schedule (in the soak's profile the
+    collector had a third of the guideway's main thread). Frozen objects are never walked
+    again (the same collection then takes microseconds); what the steps allocate is collected
+    as before.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+#: s, the interpreter's GIL switch interval in the node processes (CPython's default is 5 ms).
+#: The stepping thread gives the GIL up while it waits in the executor (and in BLAS calls); to
+#: get it back it waits until the holder (the bag writer's thread, when recording) drops it, up
+#: to one switch interval: at the default, five of the realtime schedule's 1 ms steps.
+GIL_SWITCH_INTERVAL = 1e-4
+
+
 def _run(name: str, make_node: Callable[[], Any], config_errors: tuple[type[BaseException], ...],
          finished: Callable[[Any], bool], describe: Callable[[Any, str], str], stop: threading.Event) -> int:
     node: Any = None
     try:
         try:
             node = make_node()
+            freeze_heap()
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL)
             executor = make_executor(node.executor_kind)
             executor.add_node(node)
+            loop = getattr(node, "realtime_loop", None)
+            if loop is not None:      # realtime: the steps in this thread, the executor spun between them
+                loop(SpinningSleep(executor, lambda: finished(node) or stop.is_set() or not rclpy.ok()))
             how = spin_until(executor, lambda: finished(node), stop=stop)
         except config_errors as exc:
             print(f"{name}: error: {exc}", file=sys.stderr)

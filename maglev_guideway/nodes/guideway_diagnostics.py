@@ -55,6 +55,8 @@ class GuidewayDiagnostics:
                        lateness_p50_ms=lat.percentile(50) * 1e3, lateness_p99_ms=lat.percentile(99) * 1e3,
                        lateness_max_ms=(lat.max * 1e3 if lat.count else float("nan")),
                        lateness_by_minute=lat.by_period())
+            if self._rt_cpu_start is not None and steps:    # the loop's thread: steps and callbacks
+                out["realtime_cpu_us_per_step"] = 1e6 * (time.thread_time() - self._rt_cpu_start) / steps
         if self._cb_count:
             out["loads_callback_us"] = 1e6 * self._cb_time / self._cb_count
         if steps and self.mode == "lockstep":

@@ -31,8 +31,10 @@ its namespace (``<ns>/vehicle/magnet_loads``, ``<ns>/guideway/rail_at_magnets``,
 lockstep once every vehicle has answered (or has left with an empty answer), in realtime with
 each one's latest loads held. The recording then holds the union as one vehicle's topics.
 
-* ``realtime``: a thread steps on the steady clock at ``integrator.dt`` on an absolute schedule
-  (deadline_k = t0 + k dt, no drift), catches up when late (counting overruns; more than
+* ``realtime``: the node's main thread steps on the steady clock at ``integrator.dt`` on an
+  absolute schedule (deadline_k = t0 + k dt, no drift), spinning the executor while it waits
+  for each deadline (:class:`.common.SpinningSleep`: the loads arrive between the steps, in the
+  same thread), catches up when late (counting overruns; more than
   ``realtime.max_lag_s`` behind it skips ahead and counts the skipped steps), holds the latest
   loads (zero-order hold of the force; positions move at the magnets' speed) and falls back to
   zero load with a warning after ``realtime.load_timeout_s`` without input. Stamps are the
@@ -48,7 +50,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
@@ -161,6 +163,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._cb_time = 0.0          # s spent in the loads callback (lockstep: step + publish)
         self._cb_count = 0
         self._cb_start = 0.0
+        self._rt_cpu_start: float | None = None   # thread CPU time (s) when the realtime loop began
         self._request_time = 0.0     # s from the start of a step to the request published
 
         def publisher(kind: Any, entry: topics.Topic) -> Any:
@@ -199,14 +202,13 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 self.create_subscription(JointState, entry.name, functools.partial(self._record_vehicle, entry.name),
                                          sub_qos(entry))
 
-        self._rt_thread: threading.Thread | None = None
-        self._rt_stop = threading.Event()
+        #: realtime: the stepping loop that :func:`.common.run_node` runs in the executor's thread
+        self.realtime_loop: Callable[[Callable[[float], bool]], None] | None = None
         if self.mode == "lockstep":
             self._watchdog = self.create_timer(0.05, self._lockstep_watchdog, clock=steady)
             self._publish_request()
         else:
-            self._rt_thread = threading.Thread(target=self._realtime_loop, name="guideway_realtime", daemon=True)
-            self._rt_thread.start()
+            self.realtime_loop = self._realtime_loop
         self.get_logger().info(
             f"{self.mode}: formulation {self.params.formulation}, {self.sim.stepper.n_dof} dof, "
             f"{self.params.integrator} integrator, dt = {self.dt:g} s, magnet footprint load.length = "
@@ -431,7 +433,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             return
         union = join(parts, self._prefixes)
         self.recorder.write("vehicle/magnet_loads", self._union_encoder.encode(
-            stamp_ns, union.names, union.position, union.velocity, union.force), stamp_ns)
+            stamp_ns, union.names, union.position, union.velocity, union.force), stamp_ns, clean=False)
 
     def _publish_prediction(self, stamp_ns: int) -> None:
         """``guideway/rail_prediction`` of t_k to each vehicle: the free response of the coming
@@ -458,7 +460,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         if self.recorder is not None:
             data = (self.slots[0].prediction_bytes if not self._multi else self._union_prediction_encoder.encode(
                 stamp_ns, join(sets, self._prefixes).names, prediction))
-            self.recorder.write(topics.RAIL_PREDICTION.name, data, stamp_ns)
+            self.recorder.write(topics.RAIL_PREDICTION.name, data, stamp_ns, clean=False)
 
     def _publish_state(self, stamp_ns: int) -> None:
         """Read the rail under the current magnets and publish it to each vehicle (its magnets;
@@ -516,33 +518,35 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         return publishers_text(*deliverable_publishers(self, [s.subscription for s in self.slots]))
 
     # ------------------------------------------------------------------ realtime
-    def _realtime_loop(self) -> None:
-        """Step on the absolute steady-clock schedule; an error ends the run (exit status 1) with
-        its reason instead of leaving the node up without stepping."""
+    def _realtime_loop(self, sleep: Callable[[float], bool]) -> None:
+        """Step on the absolute steady-clock schedule until ``sleep`` says stop; an error ends the
+        run (exit status 1) with its reason instead of leaving the node up without stepping."""
         try:
-            self._realtime_schedule()
+            self._realtime_schedule(sleep)
         except Exception as exc:  # noqa: BLE001 - reported, and the node ends on it
             with self._lock:
                 self.failure = f"realtime step {self.sim.k} failed: {type(exc).__name__}: {exc}"
             self.get_logger().error(self.failure)
-            raise
 
-    def _realtime_schedule(self) -> None:
-        """Step on the absolute steady-clock schedule (:class:`.schedule.RealtimeSchedule`)."""
+    def _realtime_schedule(self, sleep: Callable[[float], bool]) -> None:
+        """Step on the absolute steady-clock schedule (:class:`.schedule.RealtimeSchedule`);
+        ``sleep(delay)`` waits (spinning the executor) and returns True to stop."""
         with self._lock:
+            self._rt_cpu_start = time.thread_time()
             self._rt_origin_ns = self.get_clock().now().nanoseconds
             self.schedule.anchor(self.sim.k)
             self._publish_request()
-        while not self._rt_stop.is_set():
+        while True:
             with self._lock:
                 paused = self.paused
             if paused:
-                self._rt_stop.wait(0.01)
+                if sleep(0.01):
+                    break
                 with self._lock:  # resume from now: the paused time is no lateness
                     self.schedule.anchor(self.sim.k)
                     self._rt_origin_ns = self.get_clock().now().nanoseconds - self._t_ns(self.sim.k)
                 continue
-            tick = self.schedule.wait(self.sim.k, self._rt_stop.wait)
+            tick = self.schedule.wait(self.sim.k, sleep)
             if tick is None:
                 break
             with self._lock:
@@ -640,25 +644,28 @@ class GuidewayNode(GuidewayDiagnostics, Node):
     def _publish_outputs(self, stamp_ns: int) -> None:
         """Everything of a step after the request: recording, probes, peaks, profile.
 
-        A message nobody takes is not built: the probes are published while
-        ``guideway/probes`` has a subscriber or is recorded (checked every step, so a
-        subscriber gets every step from the first one after it matched; a volatile topic
-        delivers nothing earlier anyway), the profile likewise. The probe peaks of the summary
-        are tracked every step regardless.
+        A message nobody takes is not built: the probes are built while ``guideway/probes``
+        has a subscriber or is recorded, and published only while it has a subscriber (checked
+        every step, so a subscriber gets every step from the first one after it matched; a
+        volatile topic delivers nothing earlier anyway), the profile likewise. The probe peaks
+        of the summary are tracked every step regardless. The node's own encodings (exact
+        length, padding zeroed) are recorded without the CDR clean-up (``BagWriter.write``).
         """
         recorder = self.recorder
         if recorder is not None:
-            recorder.write("guideway/rail_at_magnets", self._state_bytes, stamp_ns)
+            recorder.write("guideway/rail_at_magnets", self._state_bytes, stamp_ns, clean=False)
             if self.pub_clock is not None:
-                recorder.write("/clock", self._clock_bytes, stamp_ns)
+                recorder.write("/clock", self._clock_bytes, stamp_ns, clean=False)
         if self.cfg["probes.enabled"] and self.sim.probe_names:
             record = recorder is not None and recorder.records("guideway/probes")
-            if record or self.pub_probes.get_subscription_count() > 0:
+            subscribed = self.pub_probes.get_subscription_count() > 0
+            if record or subscribed:
                 z, v, a = self.sim.probes()
                 data = self._probe_encoder.encode(stamp_ns, self.sim.probe_names, z, v, a)
-                self.pub_probes.publish(data)
+                if subscribed:
+                    self.pub_probes.publish(data)
                 if record:
-                    recorder.write("guideway/probes", data, stamp_ns)
+                    recorder.write("guideway/probes", data, stamp_ns, clean=False)
             else:
                 z = self.sim.probe_deflections()
             self._peaks.track(self.sim.probe_names, z, self.sim.time)
@@ -718,13 +725,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         return response
 
     def close(self) -> None:
-        """Stop the realtime thread, close the recording, write the summary (idempotent)."""
+        """Close the recording, write the summary (idempotent; after the realtime loop ended)."""
         if self.finished:
             return
         self.finished = True
-        self._rt_stop.set()
-        if self._rt_thread is not None:
-            self._rt_thread.join(timeout=2.0)
         if self.recorder is not None:
             self.recorder.close()
         if self.summary_path:

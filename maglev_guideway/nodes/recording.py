@@ -68,15 +68,16 @@ class Recorder:
         """The underlying BagWriter."""
         return self._writer
 
-    def write(self, topic: str, message: Any, stamp_ns: int | None) -> None:
-        """Record ``message`` of the relative ``topic`` at ``stamp_ns`` (None: its header stamp)."""
+    def write(self, topic: str, message: Any, stamp_ns: int | None, clean: bool = True) -> None:
+        """Record ``message`` of the relative ``topic`` at ``stamp_ns`` (None: its header stamp);
+        ``clean=False`` for the bytes of this project's own encoders (``BagWriter.write``)."""
         name = self._names.get(topic)
         if name is None:
             return
         if stamp_ns is None:
             stamp = message.header.stamp
             stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-        if not self._writer.write(name, max(0, int(stamp_ns)), message) and not self._warned:
+        if not self._writer.write(name, max(0, int(stamp_ns)), message, clean) and not self._warned:
             self._warned = True
             status = self._writer.status()
             self._node.get_logger().warn(f"recording: message dropped ({status.error or 'queue full'}); "

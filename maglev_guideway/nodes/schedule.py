@@ -112,11 +112,12 @@ class RealtimeSchedule:
     def wait(self, k: int, sleep: Callable[[float], bool]) -> Tick | None:
         """Wait for the deadline of step k; None if ``sleep(delay)`` returned True (stop).
 
-        ``sleep`` is e.g. ``threading.Event.wait``. When more than ``max_lag`` behind, the
-        schedule moves ahead by whole periods (those steps are skipped, counted in the tick).
+        ``sleep`` is e.g. ``threading.Event.wait`` or a :class:`.common.SpinningSleep`; it is
+        called once per step, with 0 when the step is already due (a spinning sleep then still
+        takes what has arrived). When more than ``max_lag`` behind, the schedule moves ahead by
+        whole periods (those steps are skipped, counted in the tick).
         """
-        delay = self.deadline(k) - self.clock()
-        if delay > 0.0 and sleep(delay):
+        if sleep(max(0.0, self.deadline(k) - self.clock())):
             return None
         lateness = self.clock() - self.deadline(k)
         skipped = 0

@@ -48,7 +48,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
@@ -173,12 +173,11 @@ class VehicleNode(Node):
         if values["guideway_node"]:
             self._param_client = self.create_client(GetParameters, f"{values['guideway_node']}/get_parameters")
         self._param_checked = self._param_client is None
-        self._rt_stop = threading.Event()
-        self._rt_thread: threading.Thread | None = None
+        #: realtime: the stepping loop that :func:`.common.run_node` runs in the executor's thread
+        self.realtime_loop: Callable[[Callable[[float], bool]], None] | None = None
         if self.mode == "realtime":
             self.schedule = RealtimeSchedule(self.dt, max_lag=0.5)
-            self._rt_thread = threading.Thread(target=self._realtime_loop, name="vehicle_realtime", daemon=True)
-            self._rt_thread.start()
+            self.realtime_loop = self._realtime_loop
         self.get_logger().info(
             f"{self.mode}: controller {self.vparams.controller}"
             f"{f', {self.coupling} coupling' if self.mode == 'lockstep' else ''}, {len(self.names)} magnet(s) of "
@@ -401,14 +400,16 @@ class VehicleNode(Node):
         return t_ns + dt_ns
 
     # ------------------------------------------------------------------ realtime
-    def _realtime_loop(self) -> None:
-        """Wait for the guideway's first rail message, then step on the absolute schedule."""
+    def _realtime_loop(self, sleep: Callable[[float], bool]) -> None:
+        """Wait for the guideway's first rail message, then step on the absolute schedule;
+        ``sleep(delay)`` waits (spinning the executor: the rail callbacks run between the steps)
+        and returns True to stop."""
         deadline = time.monotonic() + self.start_timeout_s
         # the first rail, and (strong) the forecast topic matched: the guideway forecasts only for a
         # subscriber, and the run must not start on loads it cannot answer
         while self._latest_rail_wall is None or (
                 self._predictor is not None and self.count_publishers(self.sub_forecast.topic_name) == 0):
-            if self._rt_stop.wait(0.01):
+            if sleep(0.01):
                 return
             if time.monotonic() > deadline:
                 self.failure = (f"realtime: no {topics.RAIL_AT_MAGNETS.name} within start_timeout_s = "
@@ -424,14 +425,20 @@ class VehicleNode(Node):
             self.model.reset(0.0)
             self.schedule.anchor(0)
         k = 0
-        while not self._rt_stop.is_set() and not self.done:
+        while not self.done:
             with self._lock:
-                if self._predictor is not None:
-                    self._forecast_step(k)
-                else:
-                    self._realtime_step(k)
+                try:
+                    if self._predictor is not None:
+                        self._forecast_step(k)
+                    else:
+                        self._realtime_step(k)
+                except Exception as exc:  # noqa: BLE001 - reported, and the run ends on it
+                    self.failure = f"realtime step {k} failed: {type(exc).__name__}: {exc}"
+                    self.get_logger().error(self.failure + "; ending the run")
+                    self.done = True
+                    return
             k += 1
-            if self.schedule.wait(k - 1, self._rt_stop.wait) is None:
+            if self.schedule.wait(k - 1, sleep) is None:
                 return
 
     def _realtime_step(self, k: int) -> None:
@@ -610,12 +617,9 @@ class VehicleNode(Node):
         return 2 if self.failure is not None else 0
 
     def close(self) -> None:
-        """Stop the realtime thread and write the summary. (Every loads message was answered
+        """Write the summary (after the realtime loop ended). (Every loads message was answered
         before the node stops, so none can be lost by leaving; no wait_for_all_acked, which here
         always ran into its timeout.)"""
-        self._rt_stop.set()
-        if self._rt_thread is not None:
-            self._rt_thread.join(timeout=2.0)
         with self._lock:
             summary = self.summary()
         if self.summary_path:

@@ -311,8 +311,24 @@ def make_tasks(spec: SweepSpec, params: Sequence[GuidewayParameters]) -> list[Sw
     return tasks
 
 
+class _Completion:
+    """What a sweep's (C, S) mask ``completed`` (combination × speed: the run finished) says."""
+
+    completed: np.ndarray
+
+    @property
+    def runs(self) -> int:
+        """Runs performed (one per finished speed and parameter combination)."""
+        return int(np.count_nonzero(self.completed))
+
+    @property
+    def complete(self) -> bool:
+        """Every run finished."""
+        return bool(self.completed.all())
+
+
 @dataclass
-class SweepResult:
+class SweepResult(_Completion):
     """All results of a sweep; NaN where a run did not finish."""
 
     spec: SweepSpec
@@ -350,16 +366,6 @@ class SweepResult:
         self.static[r.combo] = r.static
         self.omega1[r.combo] = r.omega1
         self.completed[r.combo, idx] = True
-
-    @property
-    def runs(self) -> int:
-        """Simulations performed (one per finished speed and parameter combination)."""
-        return int(np.count_nonzero(self.completed))
-
-    @property
-    def complete(self) -> bool:
-        """Every run finished."""
-        return bool(self.completed.all())
 
     @property
     def impact_factor(self) -> FloatArray:
@@ -676,7 +682,7 @@ def run_vehicle_task(task: VehicleTask) -> VehicleTaskResult:
 
 
 @dataclass
-class VehicleSweepResult:
+class VehicleSweepResult(_Completion):
     """All results of a vehicle sweep; NaN where a run did not finish."""
 
     spec: SweepSpec
@@ -696,16 +702,6 @@ class VehicleSweepResult:
         for key, value in r.values.items():
             self.values[key][r.combo, idx] = value
         self.completed[r.combo, idx] = True
-
-    @property
-    def runs(self) -> int:
-        """Coupled runs performed."""
-        return int(np.count_nonzero(self.completed))
-
-    @property
-    def complete(self) -> bool:
-        """Every run finished."""
-        return bool(self.completed.all())
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of the sweep (see :data:`VEHICLE_LAYOUT`)."""

@@ -58,7 +58,8 @@ IRREGULARITY_KEYS: tuple[ParamSpec, ...] = (
           "ROS 2 parameters cannot be)", -1.0, 1.0, min_items=1),
     _spec("irregularity.joint_step", float, 0.0, "m", "span: step at each joint (span k raised by s (k mod 2))",
           -1.0, 1.0),
-    _spec("irregularity.spans", int, 1, "", "span: number of spans from x = 0 carrying the span effects", 1, 100_000),
+    _spec("irregularity.spans", int, 0, "", "span: number of spans from x = 0 carrying the span effects "
+          "(0: the guideway's spans, every span of the line)", 0, 100_000),
 )
 """The ``irregularity.*`` keys (:class:`maglev_guideway.config.ParamSpec`; all fixed at start-up)."""
 
@@ -97,7 +98,7 @@ def parse_type(raw: Any) -> tuple[str, ...]:
     return parts
 
 
-def profile_from_flat(values: Mapping[str, Any], span_length: float = 24.0, *,
+def profile_from_flat(values: Mapping[str, Any], span_length: float = 24.0, *, spans: int = 1,
                       base_dir: Path | str | None = None, points_per_wavelength: int = 32) -> IrregularityProfile:
     """Build the irregularity from a flat dotted mapping of ``irregularity.*`` keys.
 
@@ -108,6 +109,8 @@ def profile_from_flat(values: Mapping[str, Any], span_length: float = 24.0, *,
     Args:
         values: e.g. ``read_parameter_file(path)`` updated with ``parse_overrides(--set ...)``.
         span_length: L of the span effects (the model key ``span_length``), m.
+        spans: the guideway's spans (the model key ``spans``): the span effects cover that many
+            when ``irregularity.spans`` is 0 (its default).
         base_dir: folder that a relative ``irregularity.file`` is relative to (None: the cwd).
         points_per_wavelength: grid density of the random profile (see the :mod:`.random_profile` docstring).
 
@@ -134,7 +137,7 @@ def profile_from_flat(values: Mapping[str, Any], span_length: float = 24.0, *,
             parts.append(read_profile_csv(path))
         elif kind == "span":
             parts.append(SpanIrregularity(
-                span_length=float(span_length), spans=checked["irregularity.spans"],
+                span_length=float(span_length), spans=checked["irregularity.spans"] or int(spans),
                 camber=checked["irregularity.camber"], pier_offsets=tuple(checked["irregularity.pier_offsets"]),
                 joint_step=checked["irregularity.joint_step"]))
     if not parts:
