@@ -498,17 +498,24 @@ def run_sweep(spec: SweepSpec, executor: str = "local", workers: int | None = No
     _check_positions(spec, params)
     result = SweepResult.empty(spec, combos, params)
     tasks = make_tasks(spec, params)
+    _run_tasks(tasks, result, executor, workers, address, task_runner, progress, wall0)
+    return result
+
+
+def _run_tasks(tasks: Sequence[Any], result: Any, executor: str, workers: int | None, address: str | None,
+               task_runner: Callable[[Any], Any], progress: Any, wall0: float) -> None:
+    """Run a sweep's ``tasks`` on ``executor``, each finished one added to ``result`` (and
+    counted on ``progress``); the result's task count and wall time (from ``wall0``) set."""
     result.task_count = len(tasks)
     workers = default_workers() if workers is None else max(1, int(workers))
 
-    def done(r: TaskResult) -> None:
+    def done(r: Any) -> None:
         result.add(r)
         if progress is not None:
             progress.update(len(r.speed_index))
 
     _execute(tasks, done, executor, workers, address, task_runner, result)
     result.wall_time_s = time.perf_counter() - wall0
-    return result
 
 
 def _execute(tasks: Sequence[Any], done: Callable[[Any], None], executor: str, workers: int, address: str | None,
@@ -762,16 +769,7 @@ def run_vehicle_sweep(spec: SweepSpec, executor: str = "local", workers: int | N
                                 np.zeros(shape, dtype=bool))
     tasks = [VehicleTask(c, (i,), (float(v),), tuple(sorted(to_flat(p).items())), spec.vehicle)
              for c, p in enumerate(params) for i, v in enumerate(spec.speeds)]
-    result.task_count = len(tasks)
-    workers = default_workers() if workers is None else max(1, int(workers))
-
-    def done(r: VehicleTaskResult) -> None:
-        result.add(r)
-        if progress is not None:
-            progress.update(len(r.speed_index))
-
-    _execute(tasks, done, executor, workers, address, task_runner, result)
-    result.wall_time_s = time.perf_counter() - wall0
+    _run_tasks(tasks, result, executor, workers, address, task_runner, progress, wall0)
     return result
 
 
