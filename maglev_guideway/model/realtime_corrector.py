@@ -83,6 +83,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..records import frozen_record
 from .interface import InterfaceJacobian, RailPrediction
 from .rail import RailUnderMagnets, with_irregularity
 from .structure import FloatArray, loaded_coordinates
@@ -204,7 +205,7 @@ class RailForecast:
         """
         v = np.asarray(vector, dtype=float).ravel()
         n = int(count)
-        big = _horizon_of(n, v.size)
+        big = horizon_of(n, v.size)
         if big is None:
             raise ValueError(f"rail forecast of {v.size} numbers is not one of {n} magnets "
                              f"(sizes {vector_size(n, 1)}, {vector_size(n, 2)}, ... for H = 1, 2, ...)")
@@ -215,9 +216,9 @@ class RailForecast:
         both = np.zeros((2, (big + 1) ** 2, n * n))
         both[:, blocks_at] = v[start:].reshape(blocks_at.size, 2, n * n).transpose(1, 0, 2)
         both = both.reshape(2, big + 1, big + 1, n, n)
-        return _forecast(cls, time=float(time), dt=float(dt), force=head[:n], rail=rows[:, 0], rate=rows[:, 1],
-                         sensitivity=both[0], rate_sensitivity=both[1],
-                         position=np.asarray(position, dtype=float).reshape(big + 1, n))
+        return frozen_record(cls, time=float(time), dt=float(dt), force=head[:n], rail=rows[:, 0], rate=rows[:, 1],
+                             sensitivity=both[0], rate_sensitivity=both[1],
+                             position=np.asarray(position, dtype=float).reshape(big + 1, n))
 
 
 def vector_size(count: int, horizon: int) -> int:
@@ -228,7 +229,7 @@ def vector_size(count: int, horizon: int) -> int:
 
 
 @functools.lru_cache(maxsize=64)
-def _horizon_of(count: int, size: int) -> int | None:
+def horizon_of(count: int, size: int) -> int | None:
     """H ≥ 1 of a :meth:`RailForecast.to_vector` of ``size`` numbers for ``count`` magnets, or None."""
     big = next((h for h in range(0, 64) if vector_size(count, h) == size), None)
     return None if big is None or big < 1 else big
@@ -242,14 +243,6 @@ def _wire_blocks(horizon: int) -> NDArray[np.intp]:
     out = (h + 1) * (horizon + 1) + (j + 1)
     out.flags.writeable = False
     return out
-
-
-def _forecast(cls: type[RailForecast] = RailForecast, /, **fields: object) -> RailForecast:
-    """``cls(**fields)`` without the frozen dataclass's per-field ``object.__setattr__`` (one is
-    built per step): the same object, its fields set in one update."""
-    forecast = object.__new__(cls)
-    forecast.__dict__.update(fields)
-    return forecast
 
 
 #: Default of :class:`RailForecaster`'s ``ahead``: steps of far-end operators per evaluation.
@@ -535,8 +528,8 @@ class RailForecaster:
         np.matmul(t.rows[window], omega[:, :, None], out=rows[1:].reshape(big, 2 * x.size, 1))
         if t.offset is not None:
             rows[1:] += t.offset[window]
-        return _forecast(time=float(st.time), dt=float(st.dt), force=f, rail=rows[:, 0], rate=rows[:, 1],
-                         sensitivity=t.both[0], rate_sensitivity=t.both[1], position=t.xs)
+        return frozen_record(RailForecast, time=float(st.time), dt=float(st.dt), force=f, rail=rows[:, 0],
+                             rate=rows[:, 1], sensitivity=t.both[0], rate_sensitivity=t.both[1], position=t.xs)
 
 
 class LoadPlan:
@@ -579,13 +572,14 @@ class LoadPlan:
             older = [k for k in self._loads if k < step]
             self.held += 1
             found = self._loads[max(older)] if older else np.asarray(current, dtype=float)
-        for k in [k for k in self._loads if k < step - self.keep]:
-            del self._loads[k]
+        loads = self._loads                 # in step order (add): the oldest first
+        while loads and next(iter(loads)) < step - self.keep:
+            del loads[next(iter(loads))]
         return np.array(found)
 
     def pending(self) -> list[int]:
         """The stamps (steps) of the loads kept, in order."""
-        return sorted(self._loads)
+        return list(self._loads)
 
     def force(self, step: int) -> FloatArray:
         """N, a copy of the loads stamped t_step (KeyError: none kept)."""

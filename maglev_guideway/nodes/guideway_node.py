@@ -570,17 +570,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         parts = []
         for s in self.slots:    # each vehicle's latest loads, held
             part = NO_MAGNETS
-            if s.held is not None:
-                if wall - s.last_loads_wall > self.cfg["realtime.load_timeout_s"]:
-                    self.counters["load_timeouts"] += 1
-                    self._log.log(self, "warn", "load_timeout", (
-                        f"realtime: no {s.subscription.topic_name} for {wall - s.last_loads_wall:.3f} s "
-                        f"> realtime.load_timeout_s = {self.cfg['realtime.load_timeout_s']:g} s: zero load"))
-                    s.held = None
-                else:
-                    held, stamp_ns = s.held
-                    part = held.advanced(min(max(0.0, (step_ns - stamp_ns) / 1e9),
-                                             self.cfg["realtime.load_timeout_s"]))
+            if s.held is not None and not self._loads_timed_out(s, wall):
+                held, stamp_ns = s.held
+                part = held.advanced(min(max(0.0, (step_ns - stamp_ns) / 1e9),
+                                         self.cfg["realtime.load_timeout_s"]))
             parts.append(part)
         magnets = join(parts)
         self.sim.step(magnets)
@@ -588,12 +581,30 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self._record_union_loads(parts, step_ns)
         for s, part in zip(self.slots, parts):
             s.current = part.advanced(self.dt)
+        self._publish_outputs(self._stepped())
+
+    def _loads_timed_out(self, slot: VehicleSlot, wall: float) -> bool:
+        """Realtime: True (counted, warned, the slot's loads dropped: zero load from now) if the
+        vehicle of ``slot`` has sent nothing for ``realtime.load_timeout_s`` at wall time ``wall``."""
+        silent = wall - slot.last_loads_wall
+        if silent <= self.cfg["realtime.load_timeout_s"]:
+            return False
+        self.counters["load_timeouts"] += 1
+        self._log.log(self, "warn", "load_timeout", (
+            f"realtime: no {slot.subscription.topic_name} for {silent:.3f} s "
+            f"> realtime.load_timeout_s = {self.cfg['realtime.load_timeout_s']:g} s: zero load"))
+        slot.held = None
+        return True
+
+    def _stepped(self) -> int:
+        """After a realtime step: count it and publish the rail under the magnets (the request);
+        returns the new step's stamp (ns) for the rest of its outputs."""
         self._last_step_wall = time.monotonic()
         self.counters["steps"] += 1
         stamp_ns = self._stamp_ns(self.sim.k)
         self._publish_state(stamp_ns)
         self.counters["published"] += 1
-        self._publish_outputs(stamp_ns)
+        return stamp_ns
 
     def _forecasting(self) -> bool:
         """Realtime with a controller on ``guideway/rail_forecast`` (one vehicle, exact stepper)."""
@@ -611,12 +622,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         assert slot.held is not None and self._forecaster is not None
         held, held_ns = slot.held
         current = slot.current
-        if wall - slot.last_loads_wall > self.cfg["realtime.load_timeout_s"]:
-            self.counters["load_timeouts"] += 1
-            self._log.log(self, "warn", "load_timeout", (
-                f"realtime: no {slot.subscription.topic_name} for {wall - slot.last_loads_wall:.3f} s "
-                f"> realtime.load_timeout_s = {self.cfg['realtime.load_timeout_s']:g} s: zero load"))
-            slot.held, slot.current = None, NO_MAGNETS
+        if self._loads_timed_out(slot, wall):
+            slot.current = NO_MAGNETS
             self._plan = LoadPlan()
             self.sim.step(NO_MAGNETS)
         else:
@@ -627,11 +634,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self.counters["late_loads"] += self._plan.held - late
             slot.current = self.sim.step_strong(current, end)
             self.counters["strong_steps"] += 1
-        self._last_step_wall = time.monotonic()
-        self.counters["steps"] += 1
-        stamp_ns = self._stamp_ns(self.sim.k)
-        self._publish_state(stamp_ns)
-        self.counters["published"] += 1
+        stamp_ns = self._stepped()
         if slot.current.names:
             forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,
                                                  self.forecast_horizon)

@@ -66,7 +66,7 @@ from .body_wire import BodyMotionEncoder
 from .common import (ThrottledLog, deliverable_publishers, guarded, pub_qos, publishers_text, run_node,
                      seconds_to_ns, sub_qos)
 from .params import declare, vehicle_params
-from ..model.realtime_corrector import RailForecast, vector_size
+from ..model.realtime_corrector import RailForecast, horizon_of
 from ..vehicle.realtime import RealtimePredictor
 from .schedule import RealtimeSchedule
 from .vehicle_params import NODE_PARAMS
@@ -480,7 +480,7 @@ class VehicleNode(Node):
         if self._forecast is not None and m <= self._forecast[1]:
             return self._forecast                  # not newer (best effort may reorder)
         n = len(self.names)
-        horizon = next((h for h in range(1, 64) if vector_size(n, h) == len(msg.position)), 0)
+        horizon = horizon_of(n, len(msg.position)) or 0     # none: from_vector says why
         t_m = m * self.dt
         positions = np.array([self.model.magnet_positions(t_m + h * self.dt) for h in range(horizon + 1)])
         try:
