@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..records import frozen_record
 from . import kernels
 from .integrators import ExactStepper, Stepper
 from .kernels import patch_features
@@ -85,14 +86,6 @@ class RailPrediction:
         """(r_{k+1} m, ṙ_{k+1} m/s) under each magnet if the vehicle ends the step with ``force`` (N)."""
         df = np.asarray(force, dtype=float) - self.force
         return self.deflection + self.sensitivity @ df, self.rate + self.rate_sensitivity @ df
-
-
-def _prediction(**fields: object) -> RailPrediction:
-    """``RailPrediction(**fields)`` without the frozen dataclass's per-field ``object.__setattr__``
-    (the compiled step builds one per step): the same object, its fields set in one update."""
-    prediction = object.__new__(RailPrediction)
-    prediction.__dict__.update(fields)
-    return prediction
 
 
 class InterfaceJacobian:
@@ -305,8 +298,9 @@ class InterfaceJacobian:
                                            np.ascontiguousarray(f0), cache, out)
         self._features = (x0.tobytes() + v.tobytes(), cache)
         sens = out[3 * n:].reshape(2, n, n)
-        return _prediction(time=float(st.time), dt=self.dt, position=out[:n], force=f0, deflection=out[n: 2 * n],
-                           rate=out[2 * n: 3 * n], sensitivity=sens[0], rate_sensitivity=sens[1])
+        return frozen_record(RailPrediction, time=float(st.time), dt=self.dt, position=out[:n], force=f0,
+                             deflection=out[n: 2 * n], rate=out[2 * n: 3 * n], sensitivity=sens[0],
+                             rate_sensitivity=sens[1])
 
     def step_strong(self, position: ArrayLike, speed: ArrayLike, force_start: ArrayLike,
                     force_end: ArrayLike) -> None:

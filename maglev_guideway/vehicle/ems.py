@@ -64,6 +64,7 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import NDArray
 
+from ..records import frozen_record
 from . import ems_kernels
 from .params import VehicleParams
 
@@ -317,11 +318,9 @@ class EmsDynamics:
         if kernel is not None:
             rows, flags = np.empty((len(_OUTPUT_FIELDS), self.n)), np.empty((2, self.n), dtype=bool)
             kernel(self._kernel_params, y, zr, vr, rows, flags)
-            # EmsOutputs(...) without the frozen dataclass's per-field object.__setattr__
-            result = object.__new__(EmsOutputs)
-            result.__dict__.update(zip(_OUTPUT_FIELDS, rows))
-            result.__dict__.update(current_limited=flags[0], voltage_saturated=flags[1])
-            return result
+            fields = dict(zip(_OUTPUT_FIELDS, rows))
+            fields.update(current_limited=flags[0], voltage_saturated=flags[1])     # the bool rows
+            return frozen_record(EmsOutputs, **fields)
         keys = _OUTPUT_FIELDS
         aux: dict[str, list] = {k: [] for k in keys}
         self.rhs_list(_as_list(y), _as_list(zr), _as_list(vr), aux)

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..records import frozen_record
 from . import ems_kernels
 from .ems import EmsDynamics
 
@@ -217,9 +218,6 @@ def _solve_compiled(kernel: Any, dyn: EmsDynamics, y: list[float], dt: float, r0
         nn, ny = n * n, dyn.size * n
         sens = (fresh_sens[:nn].reshape(n, n), fresh_sens[nn: 2 * nn].reshape(n, n),
                 fresh_sens[2 * nn: 2 * nn + ny].reshape(dyn.size, n), fresh_sens[2 * nn + ny:].reshape(dyn.size, n))
-    # StrongStepResult(...) without the frozen dataclass's per-field object.__setattr__ (one per step)
-    result = object.__new__(StrongStepResult)
-    result.__dict__.update(state=y1, force=out[0], rail=out[1], rail_rate=out[2], gap_min=gmin, gap_max=gmax,
-                           saturated=sat, iterations=iterations, update=update, rail_sensitivities=sens,
-                           sensitivities_fresh=fresh)
-    return result
+    return frozen_record(StrongStepResult, state=y1, force=out[0], rail=out[1], rail_rate=out[2], gap_min=gmin,
+                         gap_max=gmax, saturated=sat, iterations=iterations, update=update,
+                         rail_sensitivities=sens, sensitivities_fresh=fresh)
