@@ -42,6 +42,26 @@ def wait_until(predicate: Callable[[], Any], timeout: float, what: str = "condit
         time.sleep(period)
 
 
+def latest_guideway_status(msgs: list[Any]) -> tuple[dict[str, str], Any]:
+    """(key -> value, the status) of the guideway's latest status among the collected
+    DiagnosticArray messages ``msgs``; ({}, None) before the first."""
+    for msg in reversed(list(msgs)):
+        for status in msg.status:
+            if status.name.startswith("guideway_node"):
+                return {kv.key: kv.value for kv in status.values}, status
+    return {}, None
+
+
+def first_status(msgs: list[Any], level: int, key: str, value: str) -> Any:
+    """The first status among the collected DiagnosticArray messages ``msgs`` at ``level`` whose
+    ``key`` reads ``value`` (None: none yet)."""
+    for msg in list(msgs):
+        for status in msg.status:
+            if status.level == level and {kv.key: kv.value for kv in status.values}.get(key) == value:
+                return status
+    return None
+
+
 class RosHarness:
     """A leased domain, the node processes started in it, and an in-test rclpy node."""
 

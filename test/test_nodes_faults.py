@@ -15,7 +15,7 @@ import pytest
 from maglev_guideway import topics
 from maglev_guideway.nodes import procs
 
-from rosutil import CONFIG, wait_until
+from rosutil import CONFIG, first_status, wait_until
 
 rclpy = pytest.importorskip("rclpy")
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
@@ -164,12 +164,6 @@ def test_two_controllers_at_once_are_flagged(ros) -> None:
     ros.start("vehicle_node", args, log="first.log")
     ros.start("vehicle_node", args + ["-r", "__node:=second_vehicle"], log="second.log")
 
-    def flagged() -> object:
-        for msg in list(diags):
-            for status in msg.status:
-                values = {kv.key: kv.value for kv in status.values}
-                if status.level == DiagnosticStatus.WARN and values.get("load_publishers") == "2":
-                    return status
-        return None
-    status = wait_until(flagged, 60.0, "a WARN diagnostics naming two load publishers")
+    status = wait_until(lambda: first_status(diags, DiagnosticStatus.WARN, "load_publishers", "2"), 60.0,
+                        "a WARN diagnostics naming two load publishers")
     assert "two controllers" in status.message

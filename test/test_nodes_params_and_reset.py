@@ -16,7 +16,7 @@ import pytest
 
 from maglev_guideway import topics
 
-from rosutil import CONFIG, wait_until
+from rosutil import CONFIG, latest_guideway_status, wait_until
 
 pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -78,11 +78,7 @@ def test_realtime_reset_restarts_the_schedule(ros) -> None:
                                            "-p", "realtime.max_lag_s:=2.0", "-p", "diagnostics.period:=0.2"])
 
     def latest() -> dict[str, str]:
-        for msg in reversed(list(diags)):
-            for status in msg.status:
-                if status.name.startswith("guideway_node"):
-                    return {kv.key: kv.value for kv in status.values}
-        return {}
+        return latest_guideway_status(diags)[0]
     before = wait_until(lambda: (v := latest()) and int(v["steps"]) >= 400 and v, 60.0, "4 s of realtime steps")
     assert ros.call(Trigger, "/guideway_node/reset", Trigger.Request()).success
     after = wait_until(lambda: (v := latest()) and int(v["steps"]) >= int(before["steps"]) + 100 and v, 60.0,

@@ -15,7 +15,7 @@ from maglev_guideway.nodes import procs
 from maglev_guideway import topics
 from maglev_guideway.nodes.common import ns_to_stamp, pub_qos, stamp_to_ns, sub_qos
 
-from rosutil import CONFIG, wait_until
+from rosutil import CONFIG, latest_guideway_status, wait_until
 
 LOADS_QOS = pub_qos(topics.MAGNET_LOADS)
 STATE_SUB_QOS = sub_qos(topics.RAIL_AT_MAGNETS)
@@ -32,15 +32,6 @@ def loads(stamp_ns, names=("patch",), position=(-6.0,), velocity=(27.78,), effor
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.name, msg.position, msg.velocity, msg.effort = list(names), list(position), list(velocity), list(effort)
     return msg
-
-
-def diag_values(msgs):
-    """key -> value of the guideway's latest diagnostics status."""
-    for msg in reversed(msgs):
-        for status in msg.status:
-            if status.name.startswith("guideway_node"):
-                return {kv.key: kv.value for kv in status.values}, status
-    return {}, None
 
 
 def latest_stamp(states):
@@ -80,7 +71,7 @@ def test_bad_messages_are_rejected_counted_and_stepping_continues(ros):
     wait_until(lambda: latest_stamp(states) == k * DT_NS, 10.0, "the step after the out-of-order stamp")
 
     def counted():
-        values, _ = diag_values(diags)
+        values, _ = latest_guideway_status(diags)
         return values if values.get("steps") == str(k) else None
     values = wait_until(counted, 10.0, "diagnostics with every step")
     for reason in ("non_finite", "length_mismatch", "duplicate_name", "empty_name", "force_limit",
@@ -141,7 +132,7 @@ def test_killed_controller_leaves_the_guideway_waiting_and_a_new_one_resumes(ros
     # (a report just after the kill may still see the dead controller's publisher beside a stale
     # graph entry and warn of two controllers: the one asserted is the waiting one that follows)
     def warn():
-        values = diag_values(diags)
+        values = latest_guideway_status(diags)
         return values if (values[1] is not None and values[1].level == DiagnosticStatus.WARN
                           and "waiting" in values[1].message) else None
     values = wait_until(warn, 20.0, "a WARN diagnostics (waiting for loads)")

@@ -22,7 +22,7 @@ from maglev_guideway import topics
 from maglev_guideway.model import load_config, simulate
 from maglev_guideway.nodes import procs
 
-from rosutil import CONFIG, wait_until
+from rosutil import CONFIG, first_status, wait_until
 
 resource = pytest.importorskip("resource")
 
@@ -77,14 +77,8 @@ def test_a_disk_that_fills_mid_run_turns_diagnostics_to_error(ros, tmp_path: Pat
     vehicle = ros.start("vehicle_node", ["--params-file", str(CONFIG / "vehicle.yaml"),
                                          "-p", f"after_end_s:={tail!r}"])
 
-    def failed() -> object:
-        for msg in list(diags):
-            for status in msg.status:
-                values = {kv.key: kv.value for kv in status.values}
-                if status.level == DiagnosticStatus.ERROR and values.get("recording_ok") == "False":
-                    return status
-        return None
-    status = wait_until(failed, 120.0, "an ERROR diagnostics with recording_ok False")
+    status = wait_until(lambda: first_status(diags, DiagnosticStatus.ERROR, "recording_ok", "False"), 120.0,
+                        "an ERROR diagnostics with recording_ok False")
     assert "recording failed" in status.message and str(bag) in status.message
     assert procs.wait_exit(vehicle, 120.0) == 0, ros.log_of(vehicle)   # the run went on to its end
     assert procs.stop(guideway) == 1, ros.log_of(guideway)
