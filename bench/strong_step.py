@@ -1,5 +1,5 @@
-"""Cost of one strongly coupled EMS step: the compiled kernels against the previous path, side by
-side in one run.
+"""Cost of one strongly coupled EMS step: the compiled loop, the compiled kernels and the previous
+path, side by side in one run.
 
 The EMS car of config/vehicle_ems.yaml on the shipped guideway (``maglev-guideway simulate
 --vehicle-config config/vehicle_ems.yaml``: dt = 1 ms, 2296 steps), two paths:
@@ -10,7 +10,10 @@ The EMS car of config/vehicle_ems.yaml on the shipped guideway (``maglev-guidewa
 - ``previous``: the numpy twins that ran before those kernels existed (the interface's numpy
   operators with the compiled Chebyshev ``patch_features``, the Newton loop of
   ``vehicle/strong.py`` with the compiled RK4 ``integrate_ramp``): the new entry points are hidden
-  from the code for that run, nothing else changes.
+  from the code for that run, nothing else changes;
+- ``loop``: ``run_coupled`` as it ships, its strong steps in the one compiled loop of
+  ``studies/_coupled_kernels.c`` (the same kernels with no Python between them; no phases to time).
+  The first two run ``run_coupled(..., compiled=False)``, the steps through ``CoupledRun.step``.
 
 Per path: µs per step of each phase of ``CoupledRun.step`` (rail readout, prediction, vehicle
 strong step, guideway strong step, the rest of the step) measured in situ over a whole run, the
@@ -30,6 +33,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import statistics
 import time
 import types
@@ -102,10 +106,10 @@ def phases(params: Any, vparams: Any) -> dict[str, float]:
     return out
 
 
-def whole_run(params: Any, vparams: Any) -> dict[str, float]:
-    """run_coupled: CPU and wall µs per step, speed_vs_real_time and the figures."""
+def whole_run(params: Any, vparams: Any, loop: bool) -> dict[str, float]:
+    """run_coupled (``loop``: with its compiled loop): CPU and wall µs per step, speed_vs_real_time and the figures."""
     c0 = time.process_time()
-    result = run_coupled(params, vparams)
+    result = run_coupled(params, vparams, compiled=loop)
     cpu = time.process_time() - c0
     s = result.summary
     return {"us_per_step": cpu / s["steps"] * 1e6 - s["setup_time_s"] / s["steps"] * 1e6,
@@ -124,12 +128,14 @@ def main() -> None:
     vparams = load_vehicle(VEHICLE_EMS, [])
     print(f"kernels: model {'compiled' if kernels.compiled is not None else 'numpy'}, "
           f"EMS {'compiled' if ems_kernels.compiled is not None else 'Python'}")
-    samples: dict[str, list[dict[str, float]]] = {"previous": [], "compiled": []}
+    samples: dict[str, list[dict[str, float]]] = {"previous": [], "compiled": [], "loop": []}
+    no_phases = dict.fromkeys(PHASES + ("other",), math.nan)
     with blas_threads(1):
         for _ in range(max(1, args.repeats)):
-            for path in ("previous", "compiled"):
+            for path in ("previous", "compiled", "loop"):
                 with previous_path() if path == "previous" else contextlib.nullcontext():
-                    samples[path].append({**phases(params, vparams), **whole_run(params, vparams)})
+                    timed = no_phases if path == "loop" else phases(params, vparams)
+                    samples[path].append({**timed, **whole_run(params, vparams, path == "loop")})
     med = {path: {k: statistics.median(r[k] for r in runs) for k in runs[0]} for path, runs in samples.items()}
     cols = PHASES + ("other",)
     print(f"{'path':>9} " + " ".join(f"{c:>11}" for c in cols) + f" {'run CPU':>9} {'run wall':>9} {'x real':>7}"
@@ -137,7 +143,9 @@ def main() -> None:
     for path, m in med.items():
         print(f"{path:>9} " + " ".join(f"{m[c]:>11.1f}" for c in cols)
               + f" {m['us_per_step']:>9.1f} {m['wall_us_per_step']:>9.1f} {m['speed_vs_real_time']:>7.2f}")
-    print(f"speed-up of the run (CPU µs per step): {med['previous']['us_per_step'] / med['compiled']['us_per_step']:.1f}x")
+    cpu = {path: m["us_per_step"] for path, m in med.items()}
+    print(f"speed-up of the run (CPU µs per step): the compiled kernels {cpu['previous'] / cpu['compiled']:.1f}x "
+          f"the previous path, the loop {cpu['compiled'] / cpu['loop']:.1f}x the kernels")
     for path, m in med.items():
         print(f"{path:>9}: bridge peak {m['bridge_mid_peak_m'] * 1e3:.6f} mm, rail peak {m['rail_mid_peak_m'] * 1e3:.6f} mm, "
               f"max gap deviation {m['max_gap_deviation_m'] * 1e3:.6f} mm, {m['iterations']:.3f} evaluations/step")

@@ -11,11 +11,19 @@ from __future__ import annotations
 import contextlib
 from typing import Iterator
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
+
+#: The process's thread pools, found once (``threadpool_limits`` scans the loaded libraries at
+#: every call: ≈ 8 ms, as much as a coupled run's set-up in a sweep); None until first used.
+_controller: ThreadpoolController | None = None
 
 
 @contextlib.contextmanager
 def blas_threads(count: int = 1) -> Iterator[None]:
-    """Run a block with at most ``count`` BLAS threads, then restore the previous setting."""
-    with threadpool_limits(limits=count, user_api="blas"):
+    """Run a block with at most ``count`` BLAS threads, then restore the previous setting (the BLAS
+    libraries loaded when this is first called: numpy's, loaded at import)."""
+    global _controller
+    if _controller is None:
+        _controller = ThreadpoolController()
+    with _controller.limit(limits=count, user_api="blas"):
         yield

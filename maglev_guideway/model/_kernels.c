@@ -27,6 +27,10 @@
  *
  * Arrays are C-contiguous float64 (complex128 for the modal arrays); sizes are checked and
  * a mismatch raises ValueError. Every loop runs in a fixed order, so results are deterministic.
+ *
+ * The static cores of these entry points (on C arrays) also serve the monolithic coupled run's
+ * loop, maglev_guideway/studies/_coupled_kernels.c, which compiles this file into its own module
+ * with MAGLEV_KERNEL_CORES_ONLY defined (this file's Python module table is then left out).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -249,8 +253,24 @@ static int step_sizes(const Py_buffer *update_t, const Py_buffer *load_rows, con
     return 0;
 }
 
-/* f_r = s_r @ load_rows into the tail of work, then x <- update @ work (column by column, so the
- * inner loop runs over independent rows). Returns -1 on allocation failure. */
+MULTIVERSION static void outer_sum(Py_ssize_t M, Py_ssize_t N, Py_ssize_t K, const double *A, Py_ssize_t lda,
+                                   const double *B, Py_ssize_t ldb, double *C, Py_ssize_t ldc, int accumulate);
+
+/* f_r = s_r @ load_rows into the tail of work, then x <- update @ work: each element the sum of its
+ * terms in ascending order (column by column of update^T; outer_sum's register blocks over the
+ * rows); scratch: n_state doubles. */
+static void advance_core(const double *update_t, const double *load_rows, double *work, const double *features,
+                         const StepSizes *z, double *scratch)
+{
+    for (int r = 0; r < 2; r++) {
+        outer_sum(1, z->n_loaded, z->n_features, features + r * z->n_features, 1, load_rows, z->n_loaded,
+                  work + z->n_state + r * z->n_loaded, z->n_loaded, 0);
+    }
+    outer_sum(1, z->n_state, z->n_work, work, 1, update_t, z->n_state, scratch, z->n_state, 0);
+    memcpy(work, scratch, (size_t)z->n_state * sizeof(double));
+}
+
+/* advance_core with its scratch from the heap. Returns -1 on allocation failure. */
 static int advance(const double *update_t, const double *load_rows, double *work, const double *features,
                    const StepSizes *z)
 {
@@ -259,21 +279,7 @@ static int advance(const double *update_t, const double *load_rows, double *work
         PyErr_NoMemory();
         return -1;
     }
-    for (int r = 0; r < 2; r++) {
-        const double *s = features + r * z->n_features;
-        double *f = work + z->n_state + r * z->n_loaded;
-        for (Py_ssize_t i = 0; i < z->n_loaded; i++) f[i] = 0.0;
-        for (Py_ssize_t j = 0; j < z->n_features; j++) {
-            const double sj = s[j], *row = load_rows + j * z->n_loaded;
-            for (Py_ssize_t i = 0; i < z->n_loaded; i++) f[i] += sj * row[i];
-        }
-    }
-    for (Py_ssize_t i = 0; i < z->n_state; i++) scratch[i] = 0.0;
-    for (Py_ssize_t c = 0; c < z->n_work; c++) {
-        const double xc = work[c], *col = update_t + c * z->n_state;
-        for (Py_ssize_t i = 0; i < z->n_state; i++) scratch[i] += col[i] * xc;
-    }
-    memcpy(work, scratch, (size_t)z->n_state * sizeof(double));
+    advance_core(update_t, load_rows, work, features, z, scratch);
     free(scratch);
     return 0;
 }
@@ -873,6 +879,7 @@ done:
     return result;
 }
 
+#ifndef MAGLEV_KERNEL_CORES_ONLY
 static PyMethodDef methods[] = {
     {"patch_features", patch_features, METH_VARARGS,
      "patch_features(lo, hi, w, rows, span_length, out): Chebyshev load features of uniform patches."},
@@ -900,3 +907,4 @@ PyMODINIT_FUNC PyInit__kernels(void)
 {
     return PyModule_Create(&module);
 }
+#endif  /* MAGLEV_KERNEL_CORES_ONLY */

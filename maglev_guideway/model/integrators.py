@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ..recent import RecentResults
 from . import kernels
 from .loads import LoadPatches
 from .parameters import ConfigError
@@ -58,7 +59,12 @@ class ExactDiscretisation:
 
     @classmethod
     def of(cls, guideway: LinearGuideway, dt: float) -> "ExactDiscretisation":
-        """Discretise a guideway at time step ``dt`` (s)."""
+        """Discretise a guideway at time step ``dt`` (s). The last few are kept, by the guideway
+        object and dt (a sweep steps one guideway model in many runs; the expm costs ~5 ms)."""
+        return _DISCRETISATIONS.get((id(guideway), float(dt)), lambda: cls._of(guideway, dt), pins=(guideway,))
+
+    @classmethod
+    def _of(cls, guideway: LinearGuideway, dt: float) -> "ExactDiscretisation":
         n = guideway.M.shape[0]
         minv = np.linalg.inv(guideway.M)
         a = state_matrix(guideway, minv)
@@ -80,6 +86,10 @@ class ExactDiscretisation:
         gamma_a = e[: 2 * n, 2 * n: 3 * n]
         gamma_b = e[: 2 * n, 3 * n:] / dt
         return cls(dt, a, phi, gamma_a - gamma_b, gamma_b)
+
+
+#: The discretisations ExactDiscretisation.of keeps.
+_DISCRETISATIONS: RecentResults[ExactDiscretisation] = RecentResults(4)
 
 
 class Stepper:
@@ -203,6 +213,22 @@ class ExactStepper(Stepper):
     def reset(self, time: float = 0.0) -> None:
         super().reset(time)
         self._work[:] = 0.0
+
+    def kernel_arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
+        """(update_t, load_rows, work, features): the arrays the compiled step works on, for a
+        compiled loop that steps them in place (:mod:`maglev_guideway.studies.compiled_run`; then
+        :meth:`kernel_stepped`): [Φ | Γ0_l | Γ1_l] transposed, the load rows, the state
+        [q; q̇; f_k; f_{k+1}] and s(t_k), s(t_{k+1}). None where the step is numpy's."""
+        if self._kernel is None:
+            return None
+        return self._update_t, self._load_rows, self._work, self._both
+
+    def kernel_stepped(self, steps: int, time: float) -> None:
+        """Count ``steps`` steps a compiled loop took on :meth:`kernel_arrays`; ``time``: s, the
+        stepper's time after them (the loop adds dt per step, as :meth:`step_features` does)."""
+        self._stepped(self._both[1])
+        self.time = float(time)
+        self.steps += int(steps) - 1
 
     def features_across_step(self, loads: LoadPatches) -> FloatArray:
         if not self._chebyshev or self._kernel is not None:

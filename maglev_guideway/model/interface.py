@@ -135,6 +135,11 @@ class InterfaceJacobian:
         self._features: tuple[bytes, FloatArray] | None = None    # U_k, U_{k+1} of the last magnets
         self._nf = self.guideway.n_load_features
 
+    @property
+    def kernel_plan(self) -> FloatArray | None:
+        """The compiled kernels' plan (:meth:`_pack_plan`), or None where the numpy twin runs."""
+        return self._plan
+
     def _pack_plan(self) -> FloatArray:
         """The plan of the compiled kernels (layout: ``_kernels.c``, "strong coupling's guideway side")."""
         assert self._series is not None

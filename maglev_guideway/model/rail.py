@@ -37,6 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..recent import RecentResults
 from .integrators import Stepper
 from .interface import InterfaceJacobian, RailPrediction
 from .irregularity import IrregularityProfile, MagnetReadout, profile_from_flat, sample_spacing
@@ -74,10 +75,24 @@ def irregularity_profile(params: GuidewayParameters) -> IrregularityProfile:
     A relative ``irregularity.file`` is relative to the working directory here
     (:func:`~.parameters.load_config` has made a parameter file's one absolute).
 
+    The profiles of the last few distinct settings are kept (a profile is immutable; a random
+    one's synthesis by inverse FFT costs ~20 ms, which a sweep of many runs over one profile
+    would otherwise pay per run); a profile read from a file is read afresh each time.
+
     Raises:
         ConfigError: naming the key, the value and the allowed range (or the CSV file and line).
     """
-    return profile_from_flat(params.irregularity_values(), params.span_length, spans=params.spans)
+    values = params.irregularity_values()
+
+    def build() -> IrregularityProfile:
+        return profile_from_flat(values, params.span_length, spans=params.spans)
+    if "file" in str(values.get("type", "")):
+        return build()
+    return _PROFILES.get((repr(sorted(values.items())), float(params.span_length), int(params.spans)), build)
+
+
+#: The profiles :func:`irregularity_profile` keeps, by their settings.
+_PROFILES: RecentResults[IrregularityProfile] = RecentResults(8)
 
 
 def magnet_irregularity(params: GuidewayParameters, magnet_length: float,

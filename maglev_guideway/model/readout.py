@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..recent import RecentResults
 from .chebyshev import ChebyshevFamily, fit_chebyshev
 from .structure import FloatArray, LinearGuideway, ModalGuideway
 
@@ -39,9 +40,15 @@ class FootprintSeries:
     def fit(cls, guideway: LinearGuideway, length: float, tol: float = 1e-12) -> "FootprintSeries | None":
         """The series of a modal guideway for footprints of ``length`` (m), or None where they
         do not reproduce the rows to ``tol`` (the piecewise cubic rows of ``fe`` are not smooth
-        and do not converge)."""
+        and do not converge). The last few are kept, by the guideway object, length and tol
+        (a sweep reads one guideway model in many runs; the fit costs ~5 ms)."""
         if not isinstance(guideway, ModalGuideway):
             return None
+        return _SERIES.get((id(guideway), float(length), float(tol)), lambda: cls._fit(guideway, length, tol),
+                           pins=(guideway,))
+
+    @classmethod
+    def _fit(cls, guideway: ModalGuideway, length: float, tol: float) -> "FootprintSeries | None":
         span, n = float(guideway.span_length), guideway.n_dof
 
         def rows(x: FloatArray) -> FloatArray:
@@ -62,3 +69,7 @@ class FootprintSeries:
         state_map[family.degree: 2 * family.degree, n:] = c_integral
         state_map[2 * family.degree:, :n] = c_deflection
         return cls(span, family.degree, state_map)
+
+
+#: The series FootprintSeries.fit keeps (None where the fit failed is kept as well).
+_SERIES: RecentResults["FootprintSeries | None"] = RecentResults(4)

@@ -38,15 +38,17 @@ from typing import Any
 
 import numpy as np
 
+from ..recent import RecentResults
 from ..model.line import GuidewayLine, LineRows, LineStepper, build_segment, stepper_of_line
 from ..model.loads import LoadPatches
 from ..model.rail import irregularity_summary, rail_under_magnets
 from ..model.parameters import ConfigError, GuidewayParameters
 from ..model.scenario import MAX_STEPS, check_integrable
-from ..model.structure import FloatArray
+from ..model.structure import FloatArray, LinearGuideway
 from ..vehicle.body import BodyMotion
 from ..vehicle.model import VehicleModel
 from ..vehicle.params import VehicleParams
+from .compiled_run import compiled_loop
 
 __all__ = ["SCHEMES", "CoupledResult", "CoupledRun", "run_coupled"]
 
@@ -93,7 +95,7 @@ class CoupledRun:
         self.scheme = scheme
         #: the line of spans; the model of one segment (a span, or the whole continuous line)
         self.line = GuidewayLine.of(params)
-        self.guideway = build_segment(params)
+        self.guideway = _SEGMENTS.get(repr(params), lambda: build_segment(params))
         check_integrable(self.guideway)
         self.dt = float(params.dt)
         #: the span's ExactStepper (one span, as always) or the line's block stepper (several)
@@ -191,6 +193,11 @@ class CoupledRun:
         return np.concatenate([self.stepper.q.ravel(), self.stepper.qdot.ravel(), self.vehicle.state])
 
 
+#: The segment models CoupledRun keeps, by the parameters (a sweep runs many vehicles over one
+#: guideway; the model, its discretisation and readout series are then built once).
+_SEGMENTS: RecentResults[LinearGuideway] = RecentResults(4)
+
+
 def _steps_of(params: GuidewayParameters, vehicle: VehicleModel, duration: float | None) -> int:
     """Steps of the run: until ``duration`` (s) or end_position + free vibration, whichever first
     (as vehicle_node: its after_end_s is the guideway's free_vibration_time in ``cosim``)."""
@@ -220,7 +227,7 @@ def _peak(history: FloatArray, front: FloatArray, span_length: float) -> tuple[f
 
 def run_coupled(params: GuidewayParameters, vparams: VehicleParams, *, scheme: str = "strong",
                 duration: float | None = None, stop_on_violation: bool = True,
-                start_on_rail: bool = False) -> CoupledResult:
+                start_on_rail: bool = False, compiled: bool = True) -> CoupledResult:
     """Run the vehicle over the guideway, strongly coupled (or ``explicit``), and summarise it.
 
     The run lasts ``duration`` (s; needed at speed 0) or until the vehicle reference has passed
@@ -241,6 +248,9 @@ def run_coupled(params: GuidewayParameters, vparams: VehicleParams, *, scheme: s
     A run that fails physically ends cleanly: at the first gap violation (contact or gap over
     its limit; ``stop_on_violation``) or when the strong step does not converge, with the status
     saying so (``status_ok`` false) and the histories up to there.
+
+    ``compiled``: the strong steps of a single span with the one-car EMS vehicle run as one
+    compiled loop (:mod:`.compiled_run`, the same results; False: :meth:`CoupledRun.step` each).
     """
     t_setup = time.perf_counter()
     vehicle = VehicleModel(vparams)
@@ -270,12 +280,17 @@ def run_coupled(params: GuidewayParameters, vparams: VehicleParams, *, scheme: s
             states[k] = vehicle.state
             rails[k] = vehicle.rail_estimate[0]
 
+    # the strong steps in one compiled loop where the run fits it (:mod:`.compiled_run`)
+    loop = compiled_loop(run, mid_rows.rows) if compiled and spans == 1 and states is not None else None
     setup = time.perf_counter() - t_setup
     wall0 = time.perf_counter()
     record(0)
     done = steps
     failure = ""
     for k in range(1, steps + 1):
+        if loop is not None and run.k >= 1:
+            done, failure = loop.advance(steps, mids, force, states, rails, stop_on_violation)   # type: ignore[arg-type]
+            break
         try:
             run.step()
         except RuntimeError as exc:          # the strong step did not converge
@@ -292,7 +307,7 @@ def run_coupled(params: GuidewayParameters, vparams: VehicleParams, *, scheme: s
     steps = done
     gap, cur, force, mids = gap[: steps + 1], cur[: steps + 1], force[: steps + 1], mids[: steps + 1]
     t = np.arange(steps + 1) * run.dt
-    front = np.array([vehicle.reference_position(tk) for tk in t])
+    front = vehicle.reference_position(t)
     status = vehicle.status()
     summary: dict[str, Any] = {"formulation": g.formulation, "integrator": params.integrator,
                                "controller": vparams.controller, "coupling": scheme}

@@ -43,6 +43,8 @@ vehicle (twice the kinetic energy of magnets and body, plus the secondary spring
 """
 from __future__ import annotations
 
+import copy
+
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -177,7 +179,8 @@ def linearise(params: GuidewayParameters, vparams: VehicleParams, position: floa
     vehicle = VehicleModel(_standing(vparams, position))
     run = CoupledRun(params, vehicle, "strong")
     if stiffness_scale != 1.0:
-        run.guideway.K = run.guideway.K * stiffness_scale   # (only this run's copy)
+        run.guideway = copy.copy(run.guideway)              # this run's copy (CoupledRun's model is shared)
+        run.guideway.K = run.guideway.K * stiffness_scale
     dyn = vehicle.dynamics
     if dyn is None:
         raise ValueError(f"controller = {vparams.controller!r}: the stability analysis needs a controller "

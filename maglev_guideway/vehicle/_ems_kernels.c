@@ -37,6 +37,10 @@
  * multiply-add) and without -ffast-math, so that both produce the same IEEE-754 doubles up to the
  * last bit on the same machine. The gap is computed as in each twin: (z - r) + c0 in the
  * right-hand side, (c0 + z) - r in the rail force and in the gap tracking.
+ *
+ * The static cores of these entry points (on C arrays) also serve the monolithic coupled run's
+ * loop, maglev_guideway/studies/_coupled_kernels.c, which compiles this file into its own module
+ * with MAGLEV_KERNEL_CORES_ONLY defined (this file's Python module table is then left out).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -661,19 +665,155 @@ static void lu_solve(Py_ssize_t n, const double *lu, const Py_ssize_t *piv, cons
 static double min_nan(double a, double b) { return (a != a || b != b) ? NAN : (a < b ? a : b); }
 static double max_nan(double a, double b) { return (a != a || b != b) ? NAN : (a > b ? a : b); }
 
+/* The outcome of strong_core. */
+typedef struct {
+    Py_ssize_t iterations;  /* residual evaluations (integrations of the step) */
+    double update;          /* N, size of the last Newton update (max over magnets; NaN if not finite) */
+    int fresh;              /* the sensitivities were computed in this call */
+    int converged;
+} StrongInfo;
+
+/* Doubles of scratch strong_core needs (flags: 2n bytes; piv: n). */
+#define STRONG_SCRATCH(n, size) ((size) + 14 * (n) + (n) * (n) + RAMP_SCRATCH(n, size))
+
 /* strong.solve_strong_step (the Newton iteration on the end force, module docstring of
- * maglev_guideway.vehicle.strong) in one call:
+ * maglev_guideway.vehicle.strong) on C arrays, for strong_solve and for the coupled run of
+ * maglev_guideway.studies._coupled_kernels:
  *
- *   strong_solve(params, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol,
- *                max_iterations, single_update, out, sens_out)
- *     -> (y1 list, gap_min list, gap_max list, saturated int, iterations, update, fresh, converged)
+ *   y0 (size): y_k; r0, v0 (n): the rail at t_k; fk, defl, rate (n), S, Sp (n x n): the
+ *   RailPrediction; f (n): in the start guess, out F_{k+1}; sens (2n^2 + 2 size n): D_r, D_v
+ *   (n x n), Y_r, Y_v (size x n), read when *have_sens (Y_r, Y_v only with single_update), else
+ *   computed at the first iterate by forward differences (then *have_sens = info->fresh = 1);
+ *   out y1 (size), r1, v1, gmin, gmax (n), flags (n, of 2n bytes: the upper half is scratch).
+ *   tol: N, absolute bound of the Newton update. Each residual is solve_strong_step's: the affine
+ *   rail, the ramp integration, the rail force; the sensitivities are rail_end_sensitivities' (the
+ *   base integration is the residual's own, the same doubles). info->converged = 0: the caller
+ *   raises (y1, r1, v1, f then hold the last iterate). */
+static void strong_core(const Ems *e, const double *y0, double dt, const double *r0, const double *v0,
+                        const double *fk, const double *defl, const double *rate, const double *S,
+                        const double *Sp, Py_ssize_t substeps, double *f, double *sens, int *have_sens,
+                        double tol, Py_ssize_t max_it, int single_update, double *y1, double *r1, double *v1,
+                        double *gmin, double *gmax, unsigned char *flags, double *w, Py_ssize_t *piv,
+                        StrongInfo *info)
+{
+    const Py_ssize_t n = e->n, size = 4 * n + 4, nn = n * n;
+    double *yp = w, *df = yp + size, *g = df + n, *step = g + n, *rp = step + n, *vp = rp + n, *fp = vp + n;
+    double *pmin = fp + n, *pmax = pmin + n, *fr = pmax + n, *sdf = fr + n, *jac = sdf + 2 * n;
+    double *ramp = jac + nn;          /* 14 n + size + n^2, then RAMP_SCRATCH */
+    double *Dr = sens, *Dv = Dr + nn, *Yr = Dv + nn, *Yv = Yr + size * n;
+    unsigned char *pflags = flags + n;
+    double update = INFINITY;
+    int converged = 0, have_jac = 0;
+    info->fresh = 0;
+    memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
+    memcpy(r1, defl, (size_t)n * sizeof(double));
+    memcpy(v1, rate, (size_t)n * sizeof(double));
+    memset(gmin, 0, (size_t)n * sizeof(double));
+    memset(gmax, 0, (size_t)n * sizeof(double));
+    memset(flags, 0, (size_t)n);
+    Py_ssize_t it = 0, iterations = 0;
+    for (it = 1; it <= max_it; it++) {
+        /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
+        for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
+        affine(n, defl, S, df, r1);
+        affine(n, rate, Sp, df, v1);
+        memcpy(y1, y0, (size_t)size * sizeof(double));
+        ramp_core(e, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, ramp);
+        rail_force_core(e, y1, r1, v1, fr);
+        for (Py_ssize_t j = 0; j < n; j++) g[j] = f[j] - fr[j];
+        if (!have_jac) {
+            if (!*have_sens) {                           /* rail_end_sensitivities at (r1, v1) */
+                for (Py_ssize_t j = 0; j < n; j++) {
+                    for (int kind = 0; kind < 2; kind++) {
+                        const double h = kind ? 1e-5 : 1e-7;
+                        double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
+                        memcpy(rp, r1, (size_t)n * sizeof(double));
+                        memcpy(vp, v1, (size_t)n * sizeof(double));
+                        if (kind) vp[j] += h; else rp[j] += h;
+                        memcpy(yp, y0, (size_t)size * sizeof(double));
+                        ramp_core(e, yp, dt, r0, v0, rp, vp, substeps, pmin, pmax, pflags, ramp);
+                        rail_force_core(e, yp, rp, vp, fp);
+                        for (Py_ssize_t i = 0; i < n; i++) D[i * n + j] = (fp[i] - fr[i]) / h;
+                        for (Py_ssize_t i = 0; i < size; i++) Y[i * n + j] = (yp[i] - y1[i]) / h;
+                    }
+                }
+                *have_sens = info->fresh = 1;
+            }
+            /* J = (I - D_r S) - D_v S' (restrict: the scratch rows alias nothing, so the k loops vectorise) */
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double *restrict row = jac + i * n, *restrict t0 = sdf, *restrict t1 = sdf + n;
+                const double *restrict s0 = S, *restrict s1 = Sp;
+                for (Py_ssize_t k = 0; k < n; k++) { t0[k] = 0.0; t1[k] = 0.0; }
+                for (Py_ssize_t j = 0; j < n; j++) {
+                    const double a = Dr[i * n + j], b = Dv[i * n + j];
+                    for (Py_ssize_t k = 0; k < n; k++) { t0[k] += a * s0[j * n + k]; t1[k] += b * s1[j * n + k]; }
+                }
+                for (Py_ssize_t k = 0; k < n; k++) row[k] = ((i == k ? 1.0 : 0.0) - t0[k]) - t1[k];
+            }
+            lu_factor(n, jac, piv);
+            have_jac = 1;
+        }
+        lu_solve(n, jac, piv, g, step);
+        int nan = 0;
+        update = 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const double a = fabs(step[j]);
+            if (a != a) nan = 1;
+            else if (a > update) update = a;
+        }
+        if (nan) update = NAN;
+        if (update <= tol) {
+            converged = 1;
+            iterations = it;
+            break;
+        }
+        if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
+            for (Py_ssize_t j = 0; j < n; j++) df[j] = -step[j];
+            double *s_df = sdf, *sp_df = sdf + n;
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double a = 0.0, b = 0.0;
+                for (Py_ssize_t j = 0; j < n; j++) { a += S[i * n + j] * df[j]; b += Sp[i * n + j] * df[j]; }
+                s_df[i] = a; sp_df[i] = b;
+            }
+            for (Py_ssize_t k = 0; k < size; k++) {
+                double a = 0.0;
+                for (Py_ssize_t j = 0; j < n; j++) a += Yr[k * n + j] * s_df[j] + Yv[k * n + j] * sp_df[j];
+                y1[k] += a;
+            }
+            for (Py_ssize_t j = 0; j < n; j++) f[j] = f[j] + df[j];
+            for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
+            affine(n, defl, S, df, r1);
+            affine(n, rate, Sp, df, v1);
+            clamp_state(e, y1);
+            for (Py_ssize_t j = 0; j < n; j++) {
+                const double c = e->c0 + y1[j] - r1[j];
+                gmin[j] = min_nan(gmin[j], c);
+                gmax[j] = max_nan(gmax[j], c);
+            }
+            converged = 1;
+            iterations = it;
+            break;
+        }
+        int finite = 1;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            f[j] = f[j] - step[j];
+            if (!isfinite(f[j])) finite = 0;
+        }
+        if (!finite) break;
+    }
+    if (!converged) iterations = it > max_it ? max_it : it;
+    info->iterations = iterations;
+    info->update = update;
+    info->converged = converged;
+}
+
+/* strong_solve(params, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol,
+ *              max_iterations, single_update, out, sens_out)
+ *   -> (y1 list, gap_min list, gap_max list, saturated int, iterations, update, fresh, converged)
  *
- * force (F_k), deflection, rate (n), S, S' (n x n): the RailPrediction; sens: (D_r, D_v, Y_r, Y_v)
- * or None (then computed at the first iterate by forward differences into sens_out, 2n^2 + 2 size n
- * doubles: D_r, D_v (n x n), Y_r, Y_v (size x n)); out (3n, written): F_{k+1}, r_{k+1}, rdot_{k+1}.
- * tol: N, absolute bound of the Newton update. Each residual is solve_strong_step's: the affine
- * rail, the ramp integration, the rail force; the sensitivities are rail_end_sensitivities' (the
- * base integration is the residual's own, the same doubles). converged = False: the caller raises. */
+ * strong_core from Python objects: force (F_k), deflection, rate (n), S, S' (n x n): the
+ * RailPrediction; sens: (D_r, D_v, Y_r, Y_v) or None (then computed into sens_out, 2n^2 + 2 size n
+ * doubles: D_r, D_v (n x n), Y_r, Y_v (size x n)); out (3n, written): F_{k+1}, r_{k+1}, rdot_{k+1}. */
 static PyObject *strong_solve(PyObject *self, PyObject *args)
 {
     PyObject *params_o, *y_o, *r0_o, *v0_o, *fk_o, *defl_o, *rate_o, *s_o, *sp_o, *guess_o, *sens_o, *out_o;
@@ -696,7 +836,7 @@ static PyObject *strong_solve(PyObject *self, PyObject *args)
     Ems e;
     if (parse_params(params_o, &pv, &e) < 0) return NULL;
     const Py_ssize_t n = e.n, size = 4 * n + 4, nn = n * n, nsens = 2 * nn + 2 * size * n;
-    const Py_ssize_t count = 3 * size + 21 * n + 5 * nn + 2 * size * n + RAMP_SCRATCH(n, size);
+    const Py_ssize_t count = 2 * size + 9 * n + 2 * nn + nsens + STRONG_SCRATCH(n, size);
     double stack[STACK_DOUBLES], *heap, *w = scratch(stack, count, &heap);
     unsigned char flag_stack[512], *flags = 2 * n <= 512 ? flag_stack : calloc((size_t)(2 * n), 1);
     Py_ssize_t piv_stack[256], *piv = n <= 256 ? piv_stack : malloc((size_t)n * sizeof(Py_ssize_t));
@@ -706,14 +846,9 @@ static PyObject *strong_solve(PyObject *self, PyObject *args)
         goto done;
     }
     {
-        double *y0 = w, *y1 = y0 + size, *yp = y1 + size;
-        double *r0 = yp + size, *v0 = r0 + n, *fk = v0 + n, *defl = fk + n, *rate = defl + n, *f = rate + n;
-        double *df = f + n, *r1 = df + n, *v1 = r1 + n, *gmin = v1 + n, *gmax = gmin + n, *fr = gmax + n;
-        double *g = fr + n, *step = g + n, *rp = step + n, *vp = rp + n, *fp = vp + n, *pmin = fp + n;
-        double *pmax = pmin + n, *sdf = pmax + n;
-        double *S = sdf + 2 * n, *Sp = S + nn, *jac = Sp + nn, *Dr = jac + nn, *Dv = Dr + nn;
-        double *Yr = Dv + nn, *Yv = Yr + size * n, *ramp = Yv + size * n;
-        unsigned char *pflags = flags + n;
+        double *y0 = w, *y1 = y0 + size, *r0 = y1 + size, *v0 = r0 + n, *fk = v0 + n, *defl = fk + n;
+        double *rate = defl + n, *f = rate + n, *r1 = f + n, *v1 = r1 + n, *gmin = v1 + n, *gmax = gmin + n;
+        double *S = gmax + n, *Sp = S + nn, *sens = Sp + nn, *core = sens + nsens;
         if (get_doubles(y_o, size, y0, "y") < 0 || get_doubles(r0_o, n, r0, "r0") < 0
             || get_doubles(v0_o, n, v0, "v0") < 0 || get_doubles(fk_o, n, fk, "force") < 0
             || get_doubles(defl_o, n, defl, "deflection") < 0 || get_doubles(rate_o, n, rate, "rate") < 0
@@ -723,120 +858,27 @@ static PyObject *strong_solve(PyObject *self, PyObject *args)
         }
         if (get_out(out_o, &outv, 3 * n, "out") < 0) goto done;
         have_outv = 1;
-        int have_sens = sens_o != Py_None, fresh = 0;
+        int have_sens = sens_o != Py_None;
         if (have_sens) {
             if (!PyTuple_Check(sens_o) || PyTuple_GET_SIZE(sens_o) != 4) {
                 PyErr_SetString(PyExc_ValueError, "sens: expected (D_r, D_v, Y_r, Y_v) or None");
                 goto done;
             }
-            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), nn, Dr, "D_r") < 0
-                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), nn, Dv, "D_v") < 0
-                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * n, Yr, "Y_r") < 0
-                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * n, Yv, "Y_v") < 0))) {
+            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), nn, sens, "D_r") < 0
+                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), nn, sens + nn, "D_v") < 0
+                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * n, sens + 2 * nn, "Y_r") < 0
+                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * n, sens + 2 * nn + size * n,
+                                                     "Y_v") < 0))) {
                 goto done;
             }
         } else {
             if (get_out(sens_out_o, &sensv, nsens, "sens_out") < 0) goto done;
             have_sensv = 1;
         }
-        double update = INFINITY;
-        int converged = 0, have_jac = 0;
-        memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
-        memcpy(r1, defl, (size_t)n * sizeof(double));
-        memcpy(v1, rate, (size_t)n * sizeof(double));
-        memset(gmin, 0, (size_t)(2 * n) * sizeof(double));
-        memset(flags, 0, (size_t)n);
-        Py_ssize_t it = 0, iterations = 0;
-        for (it = 1; it <= max_it; it++) {
-            /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
-            for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
-            affine(n, defl, S, df, r1);
-            affine(n, rate, Sp, df, v1);
-            memcpy(y1, y0, (size_t)size * sizeof(double));
-            ramp_core(&e, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, ramp);
-            rail_force_core(&e, y1, r1, v1, fr);
-            for (Py_ssize_t j = 0; j < n; j++) g[j] = f[j] - fr[j];
-            if (!have_jac) {
-                if (!have_sens) {                            /* rail_end_sensitivities at (r1, v1) */
-                    for (Py_ssize_t j = 0; j < n; j++) {
-                        for (int kind = 0; kind < 2; kind++) {
-                            const double h = kind ? 1e-5 : 1e-7;
-                            double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
-                            memcpy(rp, r1, (size_t)n * sizeof(double));
-                            memcpy(vp, v1, (size_t)n * sizeof(double));
-                            if (kind) vp[j] += h; else rp[j] += h;
-                            memcpy(yp, y0, (size_t)size * sizeof(double));
-                            ramp_core(&e, yp, dt, r0, v0, rp, vp, substeps, pmin, pmax, pflags, ramp);
-                            rail_force_core(&e, yp, rp, vp, fp);
-                            for (Py_ssize_t i = 0; i < n; i++) D[i * n + j] = (fp[i] - fr[i]) / h;
-                            for (Py_ssize_t i = 0; i < size; i++) Y[i * n + j] = (yp[i] - y1[i]) / h;
-                        }
-                    }
-                    memcpy(sensv.buf, Dr, (size_t)(2 * nn + 2 * size * n) * sizeof(double));
-                    have_sens = fresh = 1;
-                }
-                /* J = (I - D_r S) - D_v S' */
-                for (Py_ssize_t i = 0; i < n; i++) {
-                    double *row = jac + i * n, *tmp = sdf;           /* two rows of scratch */
-                    for (Py_ssize_t k = 0; k < n; k++) { tmp[k] = 0.0; tmp[n + k] = 0.0; }
-                    for (Py_ssize_t j = 0; j < n; j++) {
-                        const double a = Dr[i * n + j], b = Dv[i * n + j];
-                        for (Py_ssize_t k = 0; k < n; k++) { tmp[k] += a * S[j * n + k]; tmp[n + k] += b * Sp[j * n + k]; }
-                    }
-                    for (Py_ssize_t k = 0; k < n; k++) row[k] = ((i == k ? 1.0 : 0.0) - tmp[k]) - tmp[n + k];
-                }
-                lu_factor(n, jac, piv);
-                have_jac = 1;
-            }
-            lu_solve(n, jac, piv, g, step);
-            int nan = 0;
-            update = 0.0;
-            for (Py_ssize_t j = 0; j < n; j++) {
-                const double a = fabs(step[j]);
-                if (a != a) nan = 1;
-                else if (a > update) update = a;
-            }
-            if (nan) update = NAN;
-            if (update <= tol) {
-                converged = 1;
-                iterations = it;
-                break;
-            }
-            if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
-                for (Py_ssize_t j = 0; j < n; j++) df[j] = -step[j];
-                double *s_df = sdf, *sp_df = sdf + n;
-                for (Py_ssize_t i = 0; i < n; i++) {
-                    double a = 0.0, b = 0.0;
-                    for (Py_ssize_t j = 0; j < n; j++) { a += S[i * n + j] * df[j]; b += Sp[i * n + j] * df[j]; }
-                    s_df[i] = a; sp_df[i] = b;
-                }
-                for (Py_ssize_t k = 0; k < size; k++) {
-                    double a = 0.0;
-                    for (Py_ssize_t j = 0; j < n; j++) a += Yr[k * n + j] * s_df[j] + Yv[k * n + j] * sp_df[j];
-                    y1[k] += a;
-                }
-                for (Py_ssize_t j = 0; j < n; j++) f[j] = f[j] + df[j];
-                for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
-                affine(n, defl, S, df, r1);
-                affine(n, rate, Sp, df, v1);
-                clamp_state(&e, y1);
-                for (Py_ssize_t j = 0; j < n; j++) {
-                    const double c = e.c0 + y1[j] - r1[j];
-                    gmin[j] = min_nan(gmin[j], c);
-                    gmax[j] = max_nan(gmax[j], c);
-                }
-                converged = 1;
-                iterations = it;
-                break;
-            }
-            int finite = 1;
-            for (Py_ssize_t j = 0; j < n; j++) {
-                f[j] = f[j] - step[j];
-                if (!isfinite(f[j])) finite = 0;
-            }
-            if (!finite) break;
-        }
-        if (!converged) iterations = it > max_it ? max_it : it;
+        StrongInfo info;
+        strong_core(&e, y0, dt, r0, v0, fk, defl, rate, S, Sp, substeps, f, sens, &have_sens, tol, max_it,
+                    single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
+        if (info.fresh) memcpy(sensv.buf, sens, (size_t)nsens * sizeof(double));
         double *o = outv.buf;
         memcpy(o, f, (size_t)n * sizeof(double));
         memcpy(o + n, r1, (size_t)n * sizeof(double));
@@ -844,8 +886,9 @@ static PyObject *strong_solve(PyObject *self, PyObject *args)
         PyObject *head = result_tuple(y1, size, gmin, gmax, flags, n);
         if (head) {
             result = Py_BuildValue("(OOOOndOO)", PyTuple_GET_ITEM(head, 0), PyTuple_GET_ITEM(head, 1),
-                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), iterations, update,
-                                   fresh ? Py_True : Py_False, converged ? Py_True : Py_False);
+                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), info.iterations,
+                                   info.update, info.fresh ? Py_True : Py_False,
+                                   info.converged ? Py_True : Py_False);
             Py_DECREF(head);
         }
     }
@@ -859,6 +902,7 @@ done:
     return result;
 }
 
+#ifndef MAGLEV_KERNEL_CORES_ONLY
 static PyMethodDef methods[] = {
     {"integrate", integrate, METH_VARARGS,
      "integrate(params, y, dt, zr0, vr, substeps) -> (y1, gap_min, gap_max, saturated): EmsDynamics.integrate."},
@@ -885,3 +929,4 @@ PyMODINIT_FUNC PyInit__ems_kernels(void)
 {
     return PyModule_Create(&module);
 }
+#endif  /* MAGLEV_KERNEL_CORES_ONLY */

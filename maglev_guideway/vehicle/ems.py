@@ -64,6 +64,7 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import NDArray
 
+from ..recent import RecentResults
 from ..records import frozen_record
 from . import ems_kernels
 from .params import VehicleParams
@@ -573,10 +574,24 @@ class EmsDynamics:
         return fy, fr, fv
 
     def eigenvalues(self) -> NDArray[np.complex128]:
-        """Eigenvalues (1/s) of the closed loop linearised at the nominal equilibrium."""
-        A = self.jacobian()
-        idx = self.active_states()
-        return np.linalg.eigvals(A[np.ix_(idx, idx)])
+        """Eigenvalues (1/s) of the closed loop linearised at the nominal equilibrium.
+
+        Kept per car (its packed parameters and equilibrium state define the right-hand side
+        and the point exactly): a sweep builds one model per run, and the finite-difference
+        Jacobian of the Python right-hand side costs ~15 ms."""
+        def build() -> NDArray[np.complex128]:
+            A = self.jacobian()
+            idx = self.active_states()
+            return np.linalg.eigvals(A[np.ix_(idx, idx)])
+        packed = getattr(self, "_kernel_params", None)    # (a train borrows this method: built each time)
+        if packed is None:
+            return build()
+        key = packed.tobytes() + np.asarray(self.equilibrium_state(), dtype=float).tobytes()
+        return _EIGENVALUES.get(key, build).copy()
+
+
+#: EmsDynamics.eigenvalues of the last few cars, by their parameters and equilibrium.
+_EIGENVALUES: RecentResults[NDArray[np.complex128]] = RecentResults(8)
 
 
 def _as_list(a: FloatArray | list[float]) -> list[float]:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from .body import BodyMotion, CarBody
 from .controller import StepRecord, VehicleController
 from .controllers import controller_class
-from .controllers.ems import RK4_STABILITY_MARGIN
+from .controllers.ems import RK4_STABILITY_MARGIN, StrongLoopState
 from .ems import EmsDynamics
 from .params import VehicleConfigError, VehicleParams
 from .train import TrainDynamics, train_magnets
@@ -52,6 +52,7 @@ __all__ = [
     "VehicleStatus",
     "VehicleTelemetry",
     "RK4_STABILITY_MARGIN",
+    "StrongLoop",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -76,6 +77,17 @@ class GapViolation:
     magnet: str  #: magnet name
     state: GapState  #: CONTACT or OVER_MAX
     gap: float  #: m, extreme gap seen
+
+
+@dataclass
+class StrongLoop:
+    """The arrays of :meth:`VehicleModel.strong_loop` (stepped in place by a compiled loop)."""
+
+    controller: "StrongLoopState"   #: the controller's (EmsController.strong_loop_state)
+    gap_min: FloatArray             #: m, per magnet, the smallest gap since reset
+    gap_max: FloatArray             #: m, the largest
+    limits: FloatArray              #: m, (min, max) gap limits to check; NaN: none (or a violation already seen)
+    time: FloatArray                #: s, (1,), the model time
 
 
 @dataclass(frozen=True)
@@ -292,8 +304,15 @@ class VehicleModel:
         self.set_state(get(r, v), r, v)
 
     # ------------------------------------------------------------------ kinematics
-    def reference_position(self, t: float) -> float:
-        """m, s(t) = start_position + speed·(t − origin): the front of the load (origin: see :meth:`reset`)."""
+    @overload
+    def reference_position(self, t: float) -> float: ...
+
+    @overload
+    def reference_position(self, t: FloatArray) -> FloatArray: ...
+
+    def reference_position(self, t: float | FloatArray) -> float | FloatArray:
+        """m, s(t) = start_position + speed·(t − origin): the front of the load (origin: see
+        :meth:`reset`); t a time (s) or an array of them (elementwise, the same doubles)."""
         return self._p.start_position + self._p.speed * (t - self._origin)
 
     def magnet_positions(self, t: float) -> FloatArray:
@@ -404,6 +423,44 @@ class VehicleModel:
         x.setflags(write=False)
         return MagnetLoads(names=self._names, position=x, velocity=self._speeds, force=_readonly(rec.force),
                            length=self._lengths)
+
+    # ------------------------------------------------------------------ a compiled strong loop
+    def strong_loop(self, dt: float) -> "StrongLoop | None":
+        """What a compiled loop of strong steps of ``dt`` s needs to take :meth:`strong_step`'s
+        place (:mod:`maglev_guideway.studies.compiled_run`), or None where it cannot (a controller
+        other than the one-car EMS). The loop steps the arrays in place and hands them back with
+        :meth:`resume_strong_loop`."""
+        _check_dt_value(dt)
+        get = getattr(self._ctrl, "strong_loop_state", None)
+        controller = get(float(dt)) if get is not None else None
+        if controller is None or self._n > 64:
+            return None
+        lim = self._ctrl.gap_limits
+        limits = np.full(2, math.nan)
+        if lim is not None and self._violation is None:       # only the first violation is kept
+            limits[:] = lim.min, lim.max
+        return StrongLoop(controller, np.array(self._gmin, dtype=float), np.array(self._gmax, dtype=float),
+                          limits, np.array([self._t]))
+
+    def resume_strong_loop(self, loop: "StrongLoop", steps: int, rail: FloatArray, rail_rate: FloatArray,
+                           saturated: int, last_iterations: int,
+                           violation: tuple[int, int, int, float, float] | None) -> None:
+        """Take back ``steps`` strong steps done by a compiled loop: the controller's state, the
+        model time, the rail estimate r_{k+1}, ṙ_{k+1}, the saturation mask and the gap extremes
+        of the last step, and the first gap violation (step, magnet index, 0 contact / 1 over max,
+        gap m, time s), as :meth:`strong_step` would have left them."""
+        self._ctrl.resume_strong_loop(loop.controller)        # type: ignore[attr-defined]
+        self._t = float(loop.time[0])
+        self._steps += int(steps)
+        self._rail_z = np.asarray(rail, dtype=float).tolist()
+        self._rail_v = np.asarray(rail_rate, dtype=float).tolist()
+        self._sat_mask = int(saturated)
+        self._gmin, self._gmax = loop.gap_min.tolist(), loop.gap_max.tolist()
+        self.last_iterations = int(last_iterations)
+        if violation is not None and self._violation is None:
+            _, j, kind, gap, t = violation
+            self._violation = GapViolation(float(t), self._names[int(j)],
+                                           GapState.CONTACT if kind == 0 else GapState.OVER_MAX, float(gap))
 
     def coupling(self, requested: str = "auto") -> str:
         """The lockstep coupling scheme for ``requested`` (``auto``, ``strong`` or ``explicit``):

@@ -55,7 +55,8 @@ from .ems import EmsDynamics
 if TYPE_CHECKING:
     from ..model.interface import RailPrediction
 
-__all__ = ["FORCE_TOLERANCE", "StrongStepResult", "rail_end_sensitivities", "solve_strong_step", "strong_residual"]
+__all__ = ["FORCE_TOLERANCE", "MAX_ITERATIONS", "StrongStepResult", "rail_end_sensitivities", "solve_strong_step",
+           "strong_residual"]
 
 FloatArray = NDArray[np.float64]
 #: (D_r, D_v, Y_r, Y_v) of :func:`rail_end_sensitivities`.
@@ -66,6 +67,9 @@ RailSensitivities = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 #: (the kept D_r, D_v lag the state a little), so the force left unsolved is ≈ 1e-3 of that,
 #: 3e-11 relative: far below the RK4 error of the step. Typically 2 evaluations per step.
 FORCE_TOLERANCE: float = 1.0e-6
+
+#: Residual evaluations of the strong step before it is declared not converged (typically 2 are used).
+MAX_ITERATIONS: int = 12
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,7 @@ def rail_end_sensitivities(dyn: EmsDynamics, y: list[float], dt: float, r0: list
 def solve_strong_step(dyn: EmsDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
                       prediction: "RailPrediction", substeps: int, guess: FloatArray | None = None,
                       rail_sensitivities: RailSensitivities | None = None,
-                      tolerance: float = FORCE_TOLERANCE, max_iterations: int = 12,
+                      tolerance: float = FORCE_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
                       single_update: bool = False, use_compiled: bool = True) -> StrongStepResult:
     """Solve the EMS strong step (module docstring) by Newton's method with the iteration matrix
     J = I − D_r S − D_v S' (``rail_sensitivities`` = (D_r, D_v) of :func:`rail_end_sensitivities`;

@@ -21,6 +21,7 @@ car body).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -44,6 +45,22 @@ RK4_STABILITY_MARGIN: float = 2.0
 #: s, largest ``integrator.dt`` of the explicit lockstep coupling for the shipped EMS car (at
 #: 0.25 ms its growth, ≈ 6 1/s, is slow enough for a span crossing; at 1 ms it is ≈ 20 1/s).
 EXPLICIT_LOCKSTEP_MAX_DT: float = 2.5e-4
+
+
+@dataclass
+class StrongLoopState:
+    """What :meth:`EmsController.strong_step` carries from step to step, as flat arrays for a
+    compiled loop that takes its place (:mod:`maglev_guideway.studies.compiled_run`; the arrays are
+    stepped in place there and handed back with :meth:`EmsController.resume_strong_loop`)."""
+
+    parameters: NDArray[np.float64]     #: EmsDynamics.kernel_parameters
+    state: NDArray[np.float64]          #: y_k (the layout of EmsDynamics)
+    last_force: NDArray[np.float64]     #: N, F_{k-1} per magnet (valid when ``has_last_force``)
+    has_last_force: bool                #: False after a reset: the next guess is F_k itself
+    sensitivities: NDArray[np.float64]  #: D_r, D_v (n × n), Y_r, Y_v (size × n), flat, row-major
+    has_sensitivities: bool             #: False: the next step computes them afresh
+    substeps: int                       #: RK4 substeps per step
+    single_update: bool                 #: see solve_strong_step
 
 
 class EmsController:
@@ -124,6 +141,35 @@ class EmsController:
         self._last_force = np.array(f_k)
         return StepRecord(res.gap_min, res.gap_max, res.saturated, force=res.force, rail=res.rail,
                           rail_rate=res.rail_rate, iterations=res.iterations)
+
+    def strong_loop_state(self, dt: float) -> StrongLoopState | None:
+        """The strong step's state for a compiled loop of steps of ``dt`` s (None for a train: the
+        extension's solve takes one car body). Checks the RK4 substep as :meth:`strong_step` does."""
+        if self._train:
+            return None
+        self._check_substep_once(dt)
+        dyn = self._dyn
+        assert isinstance(dyn, EmsDynamics)
+        n, size = self._n, dyn.size
+        sens = np.zeros(2 * n * n + 2 * size * n)
+        if self._sens is not None:
+            sens[:] = np.concatenate([np.ravel(a) for a in self._sens])
+        last = np.zeros(n) if self._last_force is None else np.array(self._last_force, dtype=float)
+        return StrongLoopState(dyn.kernel_parameters, np.array(self._y, dtype=float), last,
+                               self._last_force is not None, sens, self._sens is not None, self._substeps,
+                               self.single_update)
+
+    def resume_strong_loop(self, loop: StrongLoopState) -> None:
+        """Take back the state a compiled loop stepped (the inverse of :meth:`strong_loop_state`)."""
+        n, size = self._n, self._dyn.size
+        self._y = loop.state.tolist()
+        self._last_force = np.array(loop.last_force) if loop.has_last_force else None
+        if loop.has_sensitivities:
+            s, nn, ny = loop.sensitivities, n * n, size * n
+            self._sens = (s[:nn].reshape(n, n).copy(), s[nn: 2 * nn].reshape(n, n).copy(),
+                          s[2 * nn: 2 * nn + ny].reshape(size, n).copy(), s[2 * nn + ny:].reshape(size, n).copy())
+        else:
+            self._sens = None
 
     def _check_substep(self, dt: float) -> None:
         lam = float(np.max(np.abs(self.closed_loop_eigenvalues())))
