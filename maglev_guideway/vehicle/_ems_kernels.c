@@ -859,6 +859,289 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ the strong step of a train
+ *
+ * A train (maglev_guideway.vehicle.train.TrainDynamics) of `cars` identical cars of n magnets, the
+ * car that `params` packs: N = cars n magnets, numbered car by car, and the state
+ *
+ *   y = [z (N), zdot (N), i (N), eta (N), (z_b, zdot_b, theta, thetadot) of car 1, ..., of car C],
+ *
+ * size 4N + 4C. Car k's own EmsDynamics state [z, zdot, i, eta (n each), body (4)] is gathered out
+ * of it and scattered back; the per-magnet arrays of car k are the contiguous slices [k n, (k+1) n).
+ * Nothing couples the cars inside the vehicle, so the train's RK4 is every car's own (the same
+ * doubles as TrainDynamics.integrate_ramp), and the end force of car k depends only on its own
+ * magnets' rail: D_r, D_v are block diagonal (n x n blocks), and so are the nonzero rows of Y_r, Y_v
+ * (car k's states against car k's magnets). The forward differences of rail_end_sensitivities over
+ * the whole train give exactly 0.0 outside those blocks (the other cars integrate the same inputs);
+ * here they are 0.0 without integrating: 2n car integrations per car instead of 2N train ones. */
+
+/* Car k's EmsDynamics state out of the train's (n magnets a car, `cars` cars). */
+static void train_gather(Py_ssize_t n, Py_ssize_t cars, Py_ssize_t k, const double *y, double *car)
+{
+    const Py_ssize_t N = cars * n;
+    for (Py_ssize_t b = 0; b < 4; b++) memcpy(car + b * n, y + b * N + k * n, (size_t)n * sizeof(double));
+    memcpy(car + 4 * n, y + 4 * N + 4 * k, 4 * sizeof(double));
+}
+
+/* The inverse of train_gather: car k's state into the train's. */
+static void train_scatter(Py_ssize_t n, Py_ssize_t cars, Py_ssize_t k, const double *car, double *y)
+{
+    const Py_ssize_t N = cars * n;
+    for (Py_ssize_t b = 0; b < 4; b++) memcpy(y + b * N + k * n, car + b * n, (size_t)n * sizeof(double));
+    memcpy(y + 4 * N + 4 * k, car + 4 * n, 4 * sizeof(double));
+}
+
+/* Index in the train's state of entry s of car k's state. */
+static Py_ssize_t train_index(Py_ssize_t n, Py_ssize_t cars, Py_ssize_t k, Py_ssize_t s)
+{
+    const Py_ssize_t N = cars * n;
+    return s < 4 * n ? (s / n) * N + k * n + s % n : 4 * N + 4 * k + (s - 4 * n);
+}
+
+/* TrainDynamics.integrate_ramp on C arrays: every car's ramp_core over its magnets' slices (y:
+ * the train's state, in place; gmin, gmax, flags: N); car: 4n + 4 doubles of scratch, w:
+ * RAMP_SCRATCH(n, 4n + 4). */
+static void train_ramp_core(const Ems *e, Py_ssize_t cars, double *y, double dt, const double *r0, const double *v0,
+                            const double *r1, const double *v1, Py_ssize_t substeps, double *gmin, double *gmax,
+                            unsigned char *flags, double *car, double *w)
+{
+    const Py_ssize_t n = e->n;
+    for (Py_ssize_t k = 0; k < cars; k++) {
+        const Py_ssize_t o = k * n;
+        train_gather(n, cars, k, y, car);
+        ramp_core(e, car, dt, r0 + o, v0 + o, r1 + o, v1 + o, substeps, gmin + o, gmax + o, flags + o, w);
+        train_scatter(n, cars, k, car, y);
+    }
+}
+
+/* TrainDynamics.rail_force_list on C arrays: every car's rail_force_core (out: N). */
+static void train_force_core(const Ems *e, Py_ssize_t cars, const double *y, const double *zr, const double *vr,
+                             double *out, double *car)
+{
+    const Py_ssize_t n = e->n;
+    for (Py_ssize_t k = 0; k < cars; k++) {
+        train_gather(n, cars, k, y, car);
+        rail_force_core(e, car, zr + k * n, vr + k * n, out + k * n);
+    }
+}
+
+/* strong.solve_strong_step for a TrainDynamics, in one call:
+ *
+ *   train_strong_solve(params, cars, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess,
+ *                      sens, tol, max_iterations, single_update, out, sens_out)
+ *     -> (y1 list, gap_min list, gap_max list, saturated int, iterations, update, fresh, converged)
+ *
+ * strong_solve's arguments and results with N = cars n magnets and the train's state (size
+ * 4N + 4C) in place of one car's: params is one car's packed array (every car is that car), S, S'
+ * are N x N, sens / sens_out hold D_r, D_v (N x N) and Y_r, Y_v (size x N). The iteration is
+ * strong_solve's: the affine rail over all N magnets, every car's ramp integration and rail force,
+ * the sensitivities by forward differences car by car (block diagonal, above), J = I - D_r S - D_v S'
+ * over all N magnets (the products skip the zero entries of D_r, D_v: their terms are +-0.0, so the
+ * sums are unchanged) and its LU solve. */
+static PyObject *train_strong_solve(PyObject *self, PyObject *args)
+{
+    PyObject *params_o, *y_o, *r0_o, *v0_o, *fk_o, *defl_o, *rate_o, *s_o, *sp_o, *guess_o, *sens_o, *out_o;
+    PyObject *sens_out_o;
+    double dt, tol;
+    Py_ssize_t cars, substeps, max_it;
+    int single_update;
+    if (!PyArg_ParseTuple(args, "OnOdOOOOOOOnOOdnpOO", &params_o, &cars, &y_o, &dt, &r0_o, &v0_o, &fk_o, &defl_o,
+                          &rate_o, &s_o, &sp_o, &substeps, &guess_o, &sens_o, &tol, &max_it, &single_update,
+                          &out_o, &sens_out_o)) {
+        return NULL;
+    }
+    if (cars < 1) {
+        PyErr_Format(PyExc_ValueError, "cars = %zd; expected >= 1", cars);
+        return NULL;
+    }
+    if (check_substeps(substeps) < 0) return NULL;
+    if (dt == 0.0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "train_strong_solve: dt = 0");
+        return NULL;
+    }
+    Py_buffer pv, outv, sensv;
+    int have_outv = 0, have_sensv = 0;
+    Ems e;
+    if (parse_params(params_o, &pv, &e) < 0) return NULL;
+    const Py_ssize_t n = e.n, size_c = 4 * n + 4;
+    const Py_ssize_t N = cars * n, size = 4 * N + 4 * cars, NN = N * N, nsens = 2 * NN + 2 * size * N;
+    const Py_ssize_t count = 3 * size + 21 * N + 5 * NN + 2 * size * N + size_c + RAMP_SCRATCH(n, size_c);
+    Ems et = e;                                              /* clamp_state over the train's blocks */
+    et.n = N;
+    double stack[STACK_DOUBLES], *heap, *w = scratch(stack, count, &heap);
+    unsigned char flag_stack[512], *flags = 2 * N <= 512 ? flag_stack : calloc((size_t)(2 * N), 1);
+    Py_ssize_t piv_stack[256], *piv = N <= 256 ? piv_stack : malloc((size_t)N * sizeof(Py_ssize_t));
+    PyObject *result = NULL;
+    if (!w || !flags || !piv) {
+        if (w) PyErr_NoMemory();
+        goto done;
+    }
+    {
+        double *y0 = w, *y1 = y0 + size, *yp = y1 + size;
+        double *r0 = yp + size, *v0 = r0 + N, *fk = v0 + N, *defl = fk + N, *rate = defl + N, *f = rate + N;
+        double *df = f + N, *r1 = df + N, *v1 = r1 + N, *gmin = v1 + N, *gmax = gmin + N, *fr = gmax + N;
+        double *g = fr + N, *step = g + N, *rp = step + N, *vp = rp + N, *fp = vp + N, *pmin = fp + N;
+        double *pmax = pmin + N, *sdf = pmax + N;
+        double *S = sdf + 2 * N, *Sp = S + NN, *jac = Sp + NN, *Dr = jac + NN, *Dv = Dr + NN;
+        double *Yr = Dv + NN, *Yv = Yr + size * N, *car = Yv + size * N, *ramp = car + size_c;
+        unsigned char *pflags = flags + N;
+        if (get_doubles(y_o, size, y0, "y") < 0 || get_doubles(r0_o, N, r0, "r0") < 0
+            || get_doubles(v0_o, N, v0, "v0") < 0 || get_doubles(fk_o, N, fk, "force") < 0
+            || get_doubles(defl_o, N, defl, "deflection") < 0 || get_doubles(rate_o, N, rate, "rate") < 0
+            || get_doubles(s_o, NN, S, "sensitivity") < 0 || get_doubles(sp_o, NN, Sp, "rate_sensitivity") < 0
+            || get_doubles(guess_o, N, f, "guess") < 0) {
+            goto done;
+        }
+        if (get_out(out_o, &outv, 3 * N, "out") < 0) goto done;
+        have_outv = 1;
+        int have_sens = sens_o != Py_None, fresh = 0;
+        if (have_sens) {
+            if (!PyTuple_Check(sens_o) || PyTuple_GET_SIZE(sens_o) != 4) {
+                PyErr_SetString(PyExc_ValueError, "sens: expected (D_r, D_v, Y_r, Y_v) or None");
+                goto done;
+            }
+            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), NN, Dr, "D_r") < 0
+                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), NN, Dv, "D_v") < 0
+                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * N, Yr, "Y_r") < 0
+                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * N, Yv, "Y_v") < 0))) {
+                goto done;
+            }
+        } else {
+            if (get_out(sens_out_o, &sensv, nsens, "sens_out") < 0) goto done;
+            have_sensv = 1;
+        }
+        double update = INFINITY;
+        int converged = 0, have_jac = 0;
+        memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
+        memcpy(r1, defl, (size_t)N * sizeof(double));
+        memcpy(v1, rate, (size_t)N * sizeof(double));
+        memset(gmin, 0, (size_t)(2 * N) * sizeof(double));
+        memset(flags, 0, (size_t)N);
+        Py_ssize_t it = 0, iterations = 0;
+        for (it = 1; it <= max_it; it++) {
+            /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
+            for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
+            affine(N, defl, S, df, r1);
+            affine(N, rate, Sp, df, v1);
+            memcpy(y1, y0, (size_t)size * sizeof(double));
+            train_ramp_core(&e, cars, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, car, ramp);
+            train_force_core(&e, cars, y1, r1, v1, fr, car);
+            for (Py_ssize_t j = 0; j < N; j++) g[j] = f[j] - fr[j];
+            if (!have_jac) {
+                if (!have_sens) {                            /* rail_end_sensitivities at (r1, v1), car by car */
+                    memset(Dr, 0, (size_t)nsens * sizeof(double));    /* D_r, D_v, Y_r, Y_v: contiguous */
+                    memcpy(rp, r1, (size_t)N * sizeof(double));
+                    memcpy(vp, v1, (size_t)N * sizeof(double));
+                    for (Py_ssize_t k = 0; k < cars; k++) {
+                        const Py_ssize_t o = k * n;
+                        for (Py_ssize_t jj = 0; jj < n; jj++) {
+                            const Py_ssize_t j = o + jj;
+                            for (int kind = 0; kind < 2; kind++) {
+                                const double h = kind ? 1e-5 : 1e-7;
+                                double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
+                                if (kind) vp[j] += h; else rp[j] += h;
+                                train_gather(n, cars, k, y0, yp);
+                                ramp_core(&e, yp, dt, r0 + o, v0 + o, rp + o, vp + o, substeps, pmin, pmax, pflags,
+                                          ramp);
+                                rail_force_core(&e, yp, rp + o, vp + o, fp);
+                                rp[j] = r1[j];
+                                vp[j] = v1[j];
+                                for (Py_ssize_t i = 0; i < n; i++) D[(o + i) * N + j] = (fp[i] - fr[o + i]) / h;
+                                for (Py_ssize_t s = 0; s < size_c; s++) {
+                                    const Py_ssize_t t = train_index(n, cars, k, s);
+                                    Y[t * N + j] = (yp[s] - y1[t]) / h;
+                                }
+                            }
+                        }
+                    }
+                    memcpy(sensv.buf, Dr, (size_t)nsens * sizeof(double));
+                    have_sens = fresh = 1;
+                }
+                /* J = (I - D_r S) - D_v S' */
+                for (Py_ssize_t i = 0; i < N; i++) {
+                    double *row = jac + i * N, *tmp = sdf;           /* two rows of scratch */
+                    for (Py_ssize_t k = 0; k < N; k++) { tmp[k] = 0.0; tmp[N + k] = 0.0; }
+                    for (Py_ssize_t j = 0; j < N; j++) {
+                        const double a = Dr[i * N + j], b = Dv[i * N + j];
+                        if (a == 0.0 && b == 0.0) continue;
+                        for (Py_ssize_t k = 0; k < N; k++) { tmp[k] += a * S[j * N + k]; tmp[N + k] += b * Sp[j * N + k]; }
+                    }
+                    for (Py_ssize_t k = 0; k < N; k++) row[k] = ((i == k ? 1.0 : 0.0) - tmp[k]) - tmp[N + k];
+                }
+                lu_factor(N, jac, piv);
+                have_jac = 1;
+            }
+            lu_solve(N, jac, piv, g, step);
+            int nan = 0;
+            update = 0.0;
+            for (Py_ssize_t j = 0; j < N; j++) {
+                const double a = fabs(step[j]);
+                if (a != a) nan = 1;
+                else if (a > update) update = a;
+            }
+            if (nan) update = NAN;
+            if (update <= tol) {
+                converged = 1;
+                iterations = it;
+                break;
+            }
+            if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
+                for (Py_ssize_t j = 0; j < N; j++) df[j] = -step[j];
+                double *s_df = sdf, *sp_df = sdf + N;
+                for (Py_ssize_t i = 0; i < N; i++) {
+                    double a = 0.0, b = 0.0;
+                    for (Py_ssize_t j = 0; j < N; j++) { a += S[i * N + j] * df[j]; b += Sp[i * N + j] * df[j]; }
+                    s_df[i] = a; sp_df[i] = b;
+                }
+                for (Py_ssize_t k = 0; k < size; k++) {
+                    double a = 0.0;
+                    for (Py_ssize_t j = 0; j < N; j++) a += Yr[k * N + j] * s_df[j] + Yv[k * N + j] * sp_df[j];
+                    y1[k] += a;
+                }
+                for (Py_ssize_t j = 0; j < N; j++) f[j] = f[j] + df[j];
+                for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
+                affine(N, defl, S, df, r1);
+                affine(N, rate, Sp, df, v1);
+                clamp_state(&et, y1);
+                for (Py_ssize_t j = 0; j < N; j++) {
+                    const double c = e.c0 + y1[j] - r1[j];
+                    gmin[j] = min_nan(gmin[j], c);
+                    gmax[j] = max_nan(gmax[j], c);
+                }
+                converged = 1;
+                iterations = it;
+                break;
+            }
+            int finite = 1;
+            for (Py_ssize_t j = 0; j < N; j++) {
+                f[j] = f[j] - step[j];
+                if (!isfinite(f[j])) finite = 0;
+            }
+            if (!finite) break;
+        }
+        if (!converged) iterations = it > max_it ? max_it : it;
+        double *o = outv.buf;
+        memcpy(o, f, (size_t)N * sizeof(double));
+        memcpy(o + N, r1, (size_t)N * sizeof(double));
+        memcpy(o + 2 * N, v1, (size_t)N * sizeof(double));
+        PyObject *head = result_tuple(y1, size, gmin, gmax, flags, N);
+        if (head) {
+            result = Py_BuildValue("(OOOOndOO)", PyTuple_GET_ITEM(head, 0), PyTuple_GET_ITEM(head, 1),
+                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), iterations, update,
+                                   fresh ? Py_True : Py_False, converged ? Py_True : Py_False);
+            Py_DECREF(head);
+        }
+    }
+done:
+    if (have_outv) PyBuffer_Release(&outv);
+    if (have_sensv) PyBuffer_Release(&sensv);
+    if (flags && flags != flag_stack) free(flags);
+    if (piv && piv != piv_stack) free(piv);
+    free(heap);
+    PyBuffer_Release(&pv);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"integrate", integrate, METH_VARARGS,
      "integrate(params, y, dt, zr0, vr, substeps) -> (y1, gap_min, gap_max, saturated): EmsDynamics.integrate."},
@@ -869,6 +1152,10 @@ static PyMethodDef methods[] = {
      "strong_solve(params, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol, "
      "max_iterations, single_update, out, sens_out) -> (y1, gap_min, gap_max, saturated, iterations, update, "
      "fresh, converged): strong.solve_strong_step."},
+    {"train_strong_solve", train_strong_solve, METH_VARARGS,
+     "train_strong_solve(params, cars, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol, "
+     "max_iterations, single_update, out, sens_out) -> as strong_solve: strong.solve_strong_step of a TrainDynamics "
+     "of `cars` cars of the car `params` packs."},
     {"outputs", outputs, METH_VARARGS,
      "outputs(params, y, zr, vr, out, flags): the algebraic outputs of EmsDynamics.outputs, rows in EmsOutputs' "
      "order."},

@@ -30,10 +30,15 @@ of its ``strong_solve``: the whole iteration above (the affine rail, the ramp in
 J and its LU factorisation with partial pivoting, once per step) on C arrays: ≈ 9× faster than
 the loop here with the compiled integrations (≈ 17 µs against ≈ 150 µs a step with the kept
 sensitivities), which stays the reference (``use_compiled=False`` or
-``MAGLEV_GUIDEWAY_KERNELS=numpy``; a :class:`~.train.TrainDynamics` always takes it). Both do
-the same iteration: the integrations give the same doubles; the matrix products and the linear
-solve differ from numpy's by rounding only, and so do the results (test_compiled_strong_vehicle.py:
-1e-12 relative on the forces).
+``MAGLEV_GUIDEWAY_KERNELS=numpy``). A :class:`~.train.TrainDynamics` of C identical cars takes
+the extension's ``train_strong_solve``: the same iteration over all N = C n magnets (every car's
+ramp integration and rail force on its own state and magnets, J over all N, one LU), with the
+sensitivities car by car: nothing couples the cars inside the vehicle, so D_r, D_v are block
+diagonal (:func:`rail_end_sensitivities`, which the loop here computes the same way), 2n car
+integrations instead of 2N train ones. Both do the same iteration: the integrations give the
+same doubles; the matrix products and the linear solve differ from numpy's by rounding only, and
+so do the results (test_compiled_strong_vehicle.py, test_compiled_strong_train.py: 1e-12
+relative on the forces).
 This is the implicit co-simulation step with an interface Jacobian (Schweizer, Li & Lu,
 Arch. Appl. Mech. 85 (2015) 1559–1594; Gu & Asada, J. Dyn. Syst. Meas. Control 126 (2004)
 "Co-simulation of algebraically coupled dynamic subsystems without disclosure of proprietary
@@ -43,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -51,6 +57,7 @@ from numpy.typing import NDArray
 from ..records import frozen_record
 from . import ems_kernels
 from .ems import EmsDynamics
+from .train import TrainDynamics
 
 if TYPE_CHECKING:
     from ..model.interface import RailPrediction
@@ -85,7 +92,7 @@ class StrongStepResult:
     sensitivities_fresh: bool  #: True when they were computed in this step (2n more integrations)
 
 
-def strong_residual(dyn: EmsDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
+def strong_residual(dyn: "EmsDynamics | TrainDynamics", y: list[float], dt: float, r0: list[float], v0: list[float],
                     prediction: "RailPrediction", substeps: int, force: FloatArray
                     ) -> tuple[FloatArray, tuple[list[float], list[float], list[float], int], FloatArray, FloatArray]:
     """G(F) = F − F_rail(y_{k+1}(F), r_{k+1}(F), ṙ_{k+1}(F)) (N) and what it integrated:
@@ -96,18 +103,30 @@ def strong_residual(dyn: EmsDynamics, y: list[float], dt: float, r0: list[float]
     return force - np.asarray(dyn.rail_force_list(out[0], r1l, v1l)), out, r1, v1
 
 
-def rail_end_sensitivities(dyn: EmsDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
-                           r1: FloatArray, v1: FloatArray, substeps: int) -> RailSensitivities:
+def rail_end_sensitivities(dyn: "EmsDynamics | TrainDynamics", y: list[float], dt: float, r0: list[float],
+                           v0: list[float], r1: FloatArray, v1: FloatArray, substeps: int) -> RailSensitivities:
     """(D_r, D_v, Y_r, Y_v): D = ∂F_rail(y_{k+1}, r_{k+1}, ṙ_{k+1}) / ∂(r_{k+1}, ṙ_{k+1}) (n × n
     each, N/m and N·s/m), the vehicle's end force as a function of the rail at the end of the step
     through the rail ramp over the step and directly; Y = ∂y_{k+1}/∂(r_{k+1}, ṙ_{k+1}) (size × n).
     Forward differences, steps 1e-7 m and 1e-5 m/s: ≈ 1e-4 of the rail's working amplitudes,
-    where the force is smooth to ≈ 1e-7 relative."""
+    where the force is smooth to ≈ 1e-7 relative.
+
+    A :class:`~.train.TrainDynamics`: car by car (:func:`_train_sensitivities`), the same doubles
+    as the differences over the whole train with 2n car integrations instead of 2n train ones."""
+    if isinstance(dyn, TrainDynamics):
+        return _train_sensitivities(dyn, y, dt, r0, v0, r1, v1, substeps)
+    return _sensitivities(dyn, y, dt, r0, v0, r1, v1, substeps)
+
+
+def _sensitivities(dyn: "EmsDynamics | TrainDynamics", y: Sequence[float], dt: float, r0: list[float],
+                   v0: list[float], r1: FloatArray, v1: FloatArray, substeps: int) -> RailSensitivities:
+    """:func:`rail_end_sensitivities` by forward differences over every magnet of ``dyn`` (2n
+    integrations of the whole vehicle)."""
     n = dyn.n
 
     def end(r: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
         rl, vl = r.tolist(), v.tolist()
-        y1 = dyn.integrate_ramp(y, dt, r0, v0, rl, vl, substeps)[0]
+        y1 = dyn.integrate_ramp(y, dt, r0, v0, rl, vl, substeps)[0]  # type: ignore[arg-type]
         return np.asarray(dyn.rail_force_list(y1, rl, vl)), np.asarray(y1)
 
     f_base, y_base = end(r1, v1)
@@ -125,7 +144,27 @@ def rail_end_sensitivities(dyn: EmsDynamics, y: list[float], dt: float, r0: list
     return d_r, d_v, y_r, y_v
 
 
-def solve_strong_step(dyn: EmsDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
+def _train_sensitivities(dyn: TrainDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
+                         r1: FloatArray, v1: FloatArray, substeps: int) -> RailSensitivities:
+    """:func:`rail_end_sensitivities` of a train, car by car. Nothing couples the cars inside the
+    vehicle, so car k's end force and state depend only on the rail under car k's own magnets:
+    D_r, D_v are block diagonal (one n_c × n_c block per car) and Y_r, Y_v are zero outside car k's
+    states × car k's magnets. Each block is :func:`_sensitivities` of the car alone (its state out
+    of the train's, its magnets' slices of the rails): the doubles of the differences over the
+    whole train, which are exactly 0.0 outside the blocks (the other cars integrate the same
+    inputs again)."""
+    n = dyn.n
+    r1a, v1a = np.asarray(r1, dtype=float), np.asarray(v1, dtype=float)
+    d_r, d_v = np.zeros((n, n)), np.zeros((n, n))
+    y_r, y_v = np.zeros((dyn.size, n)), np.zeros((dyn.size, n))
+    for car, yk, sl, idx in zip(dyn.cars, dyn.split(y), dyn._slices, dyn._index):
+        b_r, b_v, c_r, c_v = _sensitivities(car, yk, dt, r0[sl], v0[sl], r1a[sl], v1a[sl], substeps)
+        d_r[sl, sl], d_v[sl, sl] = b_r, b_v
+        y_r[idx, sl], y_v[idx, sl] = c_r, c_v
+    return d_r, d_v, y_r, y_v
+
+
+def solve_strong_step(dyn: "EmsDynamics | TrainDynamics", y: list[float], dt: float, r0: list[float], v0: list[float],
                       prediction: "RailPrediction", substeps: int, guess: FloatArray | None = None,
                       rail_sensitivities: RailSensitivities | None = None,
                       tolerance: float = FORCE_TOLERANCE, max_iterations: int = 12,
@@ -146,12 +185,18 @@ def solve_strong_step(dyn: EmsDynamics, y: list[float], dt: float, r0: list[floa
     if prediction.count != n:
         raise ValueError(f"rail prediction for {prediction.count} magnets; the vehicle has {n}")
     tol = tolerance * max(dyn.F_static, 1.0)
-    # the extension's solve takes one EmsDynamics (its packed parameters), not a train's blocks
-    kernel = (getattr(ems_kernels.compiled, "strong_solve", None)
-              if use_compiled and isinstance(dyn, EmsDynamics) else None)
+    # one car: the extension's strong_solve of its packed parameters; a train of identical cars:
+    # its train_strong_solve of one car's parameters and the number of cars
+    kernel, head = None, ()
+    if use_compiled and ems_kernels.compiled is not None:
+        if isinstance(dyn, EmsDynamics):
+            kernel, head = getattr(ems_kernels.compiled, "strong_solve", None), (dyn.kernel_parameters,)
+        elif isinstance(dyn, TrainDynamics):
+            kernel = getattr(ems_kernels.compiled, "train_strong_solve", None)
+            head = (dyn.cars[0].kernel_parameters, dyn.car_count)
     if kernel is not None:
-        return _solve_compiled(kernel, dyn, y, dt, r0, v0, prediction, substeps, guess, rail_sensitivities, tol,
-                               max_iterations, single_update)
+        return _solve_compiled(kernel, head, dyn, y, dt, r0, v0, prediction, substeps, guess, rail_sensitivities,
+                               tol, max_iterations, single_update)
     f = np.array(prediction.force if guess is None else guess, dtype=float)
     update = math.inf
     sens = rail_sensitivities
@@ -192,24 +237,26 @@ def _not_converged(max_iterations: int, update: float, tol: float) -> RuntimeErr
                         f"(last force update {update:.3g} N > {tol:.3g} N)")
 
 
-def _solve_compiled(kernel: Any, dyn: EmsDynamics, y: list[float], dt: float, r0: list[float], v0: list[float],
-                    prediction: "RailPrediction", substeps: int, guess: FloatArray | None,
-                    sens: RailSensitivities | None, tol: float, max_iterations: int,
+def _solve_compiled(kernel: Any, head: tuple[Any, ...], dyn: "EmsDynamics | TrainDynamics", y: list[float],
+                    dt: float, r0: list[float], v0: list[float], prediction: "RailPrediction", substeps: int,
+                    guess: FloatArray | None, sens: RailSensitivities | None, tol: float, max_iterations: int,
                     single_update: bool) -> StrongStepResult:
-    """:func:`solve_strong_step` through the extension's ``strong_solve`` (one call)."""
+    """:func:`solve_strong_step` through the extension's ``strong_solve`` or ``train_strong_solve``
+    (one call; ``head``: the kernel's leading arguments, the packed car and, for a train, the
+    number of cars)."""
     n, p = dyn.n, prediction
     out = np.empty((3, n))
     fresh_sens = np.empty(2 * n * n + 2 * dyn.size * n) if sens is None else None
     g = p.force if guess is None else guess
     try:
-        res = kernel(dyn.kernel_parameters, y, dt, r0, v0, p.force, p.deflection, p.rate, p.sensitivity,
+        res = kernel(*head, y, dt, r0, v0, p.force, p.deflection, p.rate, p.sensitivity,
                      p.rate_sensitivity, substeps, g, sens, tol, max_iterations, single_update, out, fresh_sens)
     except (ValueError, TypeError):     # strided or non-float64 arrays (a wrapped prediction): convert, retry
         args = [np.ascontiguousarray(a, dtype=float) for a in (p.force, p.deflection, p.rate, p.sensitivity,
                                                                p.rate_sensitivity, g)]
         if sens is not None:
             sens = tuple(np.ascontiguousarray(a, dtype=float) for a in sens)    # type: ignore[assignment]
-        res = kernel(dyn.kernel_parameters, y, float(dt), r0, v0, *args[:5], substeps, args[5], sens, tol,
+        res = kernel(*head, y, float(dt), r0, v0, *args[:5], substeps, args[5], sens, tol,
                      max_iterations, single_update, out, fresh_sens)
     y1, gmin, gmax, sat, iterations, update, fresh, converged = res
     if not converged:

@@ -30,9 +30,11 @@ so the train's step is exactly every car's own step), the rail forces, the clamp
 the same methods as one car, the linearisation (``jacobian``, ``eigenvalues``, ...) of the whole
 train. The strong step (:func:`~.strong.solve_strong_step`) works on it unchanged: the guideway's
 prediction couples every magnet of every car through S, S' (the cars on the same span load each
-other's rail), and the Newton iteration solves the train's N forces together — through its numpy
-loop, ``use_compiled=False`` (the extension's ``strong_solve`` takes one car body; the ``ems``
-controller passes it), each car's integrations compiled.
+other's rail), and the Newton iteration solves the train's N forces together: where the extension
+is built, in one call of its ``train_strong_solve`` (every car's integrations and rail forces on
+one car's packed parameters, the sensitivities car by car: D_r, D_v are block diagonal, since
+nothing couples the cars inside the vehicle), else through its numpy loop, each car's
+integrations compiled.
 """
 from __future__ import annotations
 
