@@ -40,7 +40,12 @@ footprint touches, of each segment's readout (:class:`~.interface.InterfaceJacob
 over the full footprint length l of the on-segment part, the transport term of the edges inside
 the segment); the readout, the rail prediction and the interface Jacobian S, S' are linear in
 the state and in the forces, so the sums are exact. A line of one segment is the segment's own
-stepper and interface, unchanged.
+stepper and interface, unchanged. Per step (the monolithic run of a train: its 30 magnets over
+two or three spans), where the guideway kernels are built the interface calls each touched
+segment's compiled readout, prediction and load features itself (the kernels of
+InterfaceJacobian, on that segment's state: the same doubles), hands the step's features to the
+block product in one array (:meth:`LineStepper.advance_features`), and keeps which segments each
+footprint touches until one crosses a joint.
 
 What the guideway node's core, the monolithic coupled run and replay call:
 ``stepper_of_line(params)`` (the segment's own stepper for a line of one segment, the paper's
@@ -59,11 +64,12 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..records import frozen_record
 from .formulations import build_guideway
 from .integrators import ExactDiscretisation, ExactStepper, Stepper, make_stepper
 from .interface import InterfaceJacobian, RailPrediction
@@ -246,6 +252,32 @@ class GuidewayLine:
             for g in range(max(math.floor(a / seg), 0), min(math.ceil(b / seg) - 1, last) + 1):
                 out.setdefault(g, []).append(j)
         return out if len(out) < 2 else dict(sorted(out.items()))
+
+    def segment_runs(self, lo: ArrayLike, hi: ArrayLike) -> list[tuple[int, IntArray]]:
+        """(segment, indices of the intervals [lo, hi] (m) that overlap it) for every segment one
+        overlaps, segments ascending: the rule of :meth:`members` (and :meth:`touched`) in numpy,
+
+            first_j = max(⌊lo_j / L_seg⌋, 0),   last_j = min(⌈hi_j / L_seg⌉ − 1, segments − 1),
+
+        interval j on segment g when first_j ≤ g ≤ last_j; a few numpy calls per touched segment
+        whatever the number of intervals (every magnet of a train: cheaper than the loop over
+        plain floats of :meth:`members`)."""
+        a = np.asarray(lo, dtype=float).ravel()
+        b = np.asarray(hi, dtype=float).ravel()
+        if not a.size:
+            return []
+        seg = self.segment_length
+        first = np.maximum(np.floor(a / seg), 0.0)
+        last = np.minimum(np.ceil(b / seg) - 1.0, float(self.segments - 1))
+        g0, g1 = float(first.min()), float(last.max())
+        if not g1 >= g0:                # wholly off the line (or NaN)
+            return []
+        out: list[tuple[int, IntArray]] = []
+        for g in range(int(g0), int(g1) + 1):
+            idx = np.flatnonzero((first <= g) & (last >= g))
+            if idx.size:
+                out.append((g, idx))
+        return out
 
     def swept(self, patches: LoadPatches, advance: float = 0.0) -> tuple[FloatArray, FloatArray]:
         """The intervals (lo, hi) (m) the patches cover between now and ``advance`` seconds later."""
@@ -641,6 +673,21 @@ class LineStepper:
                               Stepper.features_across_step(self, b)[1])     # type: ignore[arg-type]
         self.advance()
 
+    def advance_features(self, segments: list[int], s: FloatArray) -> None:
+        """:meth:`add_features` of ``s`` (G, 2, n_features: s(t_k), s(t_{k+1}) of each of the
+        ``segments``, ascending and distinct, the array then the line's) and :meth:`advance`, in one:
+        with block stepping and nothing else pending, ``s`` goes to the block product as it is (no
+        per-segment copies; the same doubles as add_features then advance)."""
+        if not (self.block and segments and not self._pending):
+            for g, sg in zip(segments, s):
+                self.add_features(g, sg[0], sg[1])
+            self.advance()
+            return
+        if not (0 <= segments[0] and segments[-1] < self.segments):
+            raise IndexError(f"segments {segments} of a line of {self.segments}")
+        self._advance_block(segments, s)
+        self._stepped()
+
     def advance(self) -> None:
         """Advance t_k -> t_{k+1} with the loads added since the last step (none: free)."""
         pending, self._pending = self._pending, {}
@@ -770,6 +817,12 @@ class LineInterface:
         self._slots: list[InterfaceJacobian] = []
         self._views: list[_SegmentMixin] = []
         self._groups: tuple[tuple[bytes, bytes, float], list[tuple[int, IntArray | slice, FloatArray]]] | None = None
+        #: the last membership: (⌊lo/L_seg⌋, ⌈hi/L_seg⌉ of every footprint as bytes, its runs)
+        self._runs: tuple[bytes, list[tuple[int, IntArray | slice]]] | None = None
+        #: the compiled kernels and plan of the segment's InterfaceJacobian (False: not looked up yet)
+        self._compiled: tuple[Any, FloatArray, int] | None | bool = False
+        #: (the groups of the last prediction, each group's load features U_k, U_{k+1} from it)
+        self._predicted: tuple[list[tuple[int, IntArray | slice, FloatArray]], list[FloatArray]] | None = None
 
     def interface(self, slot: int, segment: int) -> InterfaceJacobian:
         """The ``slot``-th InterfaceJacobian of this line, pointed at ``segment``."""
@@ -798,14 +851,28 @@ class LineInterface:
         if advance:
             lo, hi = np.minimum(lo, lo + v * advance), np.maximum(hi, hi + v * advance)
         seg = self.line.segment_length
-        out = []
-        for g, members in self.line.members(lo, hi).items():
-            # magnets in order along the line touch a segment as a run: a slice (views, no copies)
-            idx: IntArray | slice = (slice(members[0], members[-1] + 1) if members[-1] - members[0] + 1 == len(members)
-                                     else np.array(members, dtype=np.intp))
-            out.append((g, idx, x[idx] - g * seg))
+        # which segments each footprint touches changes only when one crosses a joint: the
+        # unclipped ⌊lo/L_seg⌋, ⌈hi/L_seg⌉ (the rule of GuidewayLine.members) as the key of the runs
+        first, last = np.floor(lo / seg), np.ceil(hi / seg)
+        where = first.tobytes() + last.tobytes()
+        if self._runs is None or self._runs[0] != where:
+            runs: list[tuple[int, IntArray | slice]] = []
+            for g, members in self.line.segment_runs(lo, hi):
+                # magnets in order along the line touch a segment as a run: a slice (views, no copies)
+                k0, k1 = int(members[0]), int(members[-1]) + 1
+                runs.append((g, slice(k0, k1) if k1 - k0 == members.size else members))
+            self._runs = (where, runs)
+        out = [(g, idx, x[idx] - g * seg) for g, idx in self._runs[1]]
         self._groups = (key, out)
         return out
+
+    def _kernels(self) -> tuple[Any, FloatArray, int] | None:
+        """(compiled kernels, plan, n_features) of the segment's InterfaceJacobian (the plan depends
+        on the segment's model only, so one serves every segment), or None: the numpy twin runs."""
+        if self._compiled is False:
+            ij = self.interface(0, 0)
+            self._compiled = (ij._kernel, ij._plan, ij._nf) if ij._kernel is not None else None
+        return self._compiled      # type: ignore[return-value]
 
     def _one_segment(self, x: FloatArray) -> int | None:
         """The segment that holds every footprint centred at ``x`` (m), −1 when all are off the
@@ -832,8 +899,22 @@ class LineInterface:
             if one < 0:
                 return np.zeros(x.size), np.zeros(x.size)
             return self.interface(0, one).rail(x - one * self.line.segment_length, v)
+        groups = self.groups(x, v)
+        fast = self._kernels()
+        if fast is not None:
+            # each segment's compiled readout of its own state (InterfaceJacobian.rail's kernel)
+            both = np.zeros((2, x.size))
+            try:
+                for g, idx, local in groups:
+                    q, qdot = self.stepper.segment_state(g)
+                    part = np.empty(2 * local.size)
+                    fast[0].interface_rail(fast[1], q, qdot, local, v[idx], part)
+                    both[:, idx] += part.reshape(2, -1)
+                return both[0], both[1]
+            except ValueError:          # strided or non-float64 inputs: the general path converts
+                pass
         r, rate = np.zeros(x.size), np.zeros(x.size)
-        for slot, (g, idx, local) in enumerate(self.groups(x, v)):
+        for slot, (g, idx, local) in enumerate(groups):
             ri, di = self.interface(slot, g).rail(local, v[idx])
             r[idx] += ri
             rate[idx] += di
@@ -880,9 +961,16 @@ class LineInterface:
             return self.interface(0, 0).predict(x, v, f)
         self.interface(0, 0)._require_exact()
         n = x.size
+        groups = self.groups(x, v, self.dt)
+        self._predicted = None
+        fast = self._kernels()
+        if fast is not None and n:
+            out = self._predict_compiled(fast, groups, x, v, f)
+            if out is not None:
+                return out
         deflection, rate = np.zeros(n), np.zeros(n)
         sensitivity, rate_sensitivity = np.zeros((n, n)), np.zeros((n, n))
-        for slot, (g, idx, local) in enumerate(self.groups(x, v, self.dt)):
+        for slot, (g, idx, local) in enumerate(groups):
             p = self.interface(slot, g).predict(local, v[idx], f[idx])
             block = (idx, idx) if isinstance(idx, slice) else np.ix_(idx, idx)
             deflection[idx] += p.deflection
@@ -892,6 +980,37 @@ class LineInterface:
         return RailPrediction(time=float(self.stepper.time), dt=self.dt, position=x + v * self.dt, force=f,
                               deflection=deflection, rate=rate, sensitivity=sensitivity,
                               rate_sensitivity=rate_sensitivity)
+
+    def _predict_compiled(self, fast: tuple[Any, FloatArray, int],
+                          groups: list[tuple[int, IntArray | slice, FloatArray]], x: FloatArray, v: FloatArray,
+                          f: FloatArray) -> RailPrediction | None:
+        """:meth:`predict` through each segment's compiled ``interface_predict`` (the kernel of
+        :meth:`~.interface.InterfaceJacobian.predict`, on the segment's state and its magnets),
+        summed per magnet as the general path sums them (the same doubles); each segment's load
+        features U_k, U_{k+1} are kept for :meth:`step_strong`. None: inputs the kernel does not
+        take (the general path converts them)."""
+        kernel, plan, nf = fast
+        n = x.size
+        rails, sens = np.zeros((2, n)), np.zeros((2, n, n))
+        caches = []
+        try:
+            for g, idx, local in groups:
+                q, qdot = self.stepper.segment_state(g)
+                m = local.size
+                cache, out = np.empty(2 * nf * m), np.empty(3 * m + 2 * m * m)
+                kernel.interface_predict(plan, q, qdot, local, v[idx], f[idx], cache, out)
+                rails[:, idx] += out[m: 3 * m].reshape(2, m)
+                if isinstance(idx, slice):
+                    sens[:, idx, idx] += out[3 * m:].reshape(2, m, m)
+                else:
+                    sens[:, idx[:, None], idx] += out[3 * m:].reshape(2, m, m)
+                caches.append(cache)
+        except ValueError:
+            return None
+        self._predicted = (groups, caches)
+        return frozen_record(RailPrediction, time=float(self.stepper.time), dt=self.dt, position=x + v * self.dt,
+                             force=f, deflection=rails[0], rate=rails[1], sensitivity=sens[0],
+                             rate_sensitivity=sens[1])
 
     def step_strong(self, position: ArrayLike, speed: ArrayLike, force_start: ArrayLike,
                     force_end: ArrayLike) -> None:
@@ -909,6 +1028,34 @@ class LineInterface:
         if self.line.segments == 1:
             self.interface(0, 0).step_strong(x, v, f0, f1)
         else:
-            for slot, (g, idx, local) in enumerate(self.groups(x, v, self.dt)):
+            groups = self.groups(x, v, self.dt)
+            fast = self._kernels()
+            if fast is not None and self._step_compiled(fast, groups, v, f0, f1):
+                return
+            for slot, (g, idx, local) in enumerate(groups):
                 self.interface(slot, g).step_strong(local, v[idx], f0[idx], f1[idx])
         self.stepper.advance()
+
+    def _step_compiled(self, fast: tuple[Any, FloatArray, int], groups: list[tuple[int, IntArray | slice, FloatArray]],
+                       v: FloatArray, f0: FloatArray, f1: FloatArray) -> bool:
+        """:meth:`step_strong` over several segments through the compiled ``interface_features``
+        (each segment's s(t_k) = U_k F_k, s(t_{k+1}) = U_{k+1} F_{k+1}: the kernel of
+        :meth:`~.interface.InterfaceJacobian.step_strong`, from the U of the prediction at the same
+        magnets, else computed here), then one :meth:`LineStepper.advance_features`. False: inputs
+        the kernel does not take (nothing stepped; the general path converts them)."""
+        kernel, plan, nf = fast
+        predicted = self._predicted
+        caches = predicted[1] if predicted is not None and predicted[0] is groups else None
+        s = np.empty((len(groups), 2, nf))
+        try:
+            for i, (g, idx, local) in enumerate(groups):
+                if caches is None:
+                    cache = np.empty(2 * nf * local.size)
+                    kernel.interface_predict(plan, None, None, local, v[idx], None, cache, np.empty(local.size))
+                else:
+                    cache = caches[i]
+                kernel.interface_features(cache, f0[idx], f1[idx], s[i])
+        except ValueError:
+            return False
+        self.stepper.advance_features([g for g, _, _ in groups], s)
+        return True
