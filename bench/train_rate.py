@@ -9,9 +9,10 @@ The command it times is
 distance). Per run: the simulated time over the run's wall time (``speed_vs_real_time``, as the
 summary gives it) and over its CPU time (``time.process_time``: on a shared machine the wall time
 also counts the other processes), and the CPU µs per step of the vehicle's strong step
-(``VehicleModel.strong_step``: the train's goes through the numpy Newton loop of
-``vehicle/strong.py`` with each car's compiled RK4, the single car's through the extension's
-``strong_solve``) and of the rest (the guideway: readout, prediction, strong step, recording). The
+(``VehicleModel.strong_step``: the train's through the extension's ``train_strong_solve``, the
+single car's through its ``strong_solve``; the numpy Newton loop of ``vehicle/strong.py`` where
+the extension is not built) and of the rest (the guideway: readout, prediction, strong step,
+recording). The
 two vehicles alternate ``--repeats`` times; the figures are medians. Run with
 ``OPENBLAS_NUM_THREADS=1``.
 
