@@ -1,20 +1,23 @@
-"""Simulations per second of the ride-comfort sweep: ``maglev-guideway sweep --vehicle-config
-config/vehicle_ems.yaml`` on the shipped guideway with the German low-disturbance irregularity.
+"""Simulations per second of the ride-comfort sweep of the README:
 
-One simulation is the monolithic coupled run of the shipped EMS car (strong coupling, dt = 1 ms)
-across the 24 m span at one speed (2296 steps at 27.78 m/s), followed by the sweep's figures of it
-(gap rms, largest gap deviation, Sperling Wz and ISO 2631-1 Wk rms of the car body's floor). Cases
-(median of ``--repeats``):
+    maglev-guideway sweep --vehicle-config config/vehicle_ems.yaml --set irregularity.psd.preset=german_low \
+        --vary irregularity.type=none,psd --speeds 10:40:13
 
-* ``serial``: ``--speeds`` speeds in one process;
-* ``local``: the same on every core (process pool);
+on the shipped guideway: 26 monolithic coupled runs of the shipped EMS car (strong coupling,
+dt = 1 ms, from steady levitation over the rail) across the 24 m span, 13 speeds 10–40 m/s
+(6400 to 1600 steps), with a smooth rail and with the German low-disturbance spectrum, each
+followed by the sweep's figures of it (gap rms, largest gap deviation, Sperling Wz and ISO 2631-1
+Wk rms of the car body's floor). Cases (median of ``--repeats``):
+
+* ``serial``: in one process;
+* ``local``: on every core (process pool; its start-up, the workers' imports, is counted);
 * ``figures``: the post-processing of one run alone (body motion from the state history and the
   comfort indices), against the run it follows, to show what the comfort output adds.
 
 The issue's target is 20 EMS simulations per second. Prints a table; ``--json`` a last line
 ``{"simulations_per_s": ...}`` (the ``local`` case).
 
-    .venv/bin/python bench/comfort_sweep.py [--speeds 8] [--repeats 3] [--json]
+    .venv/bin/python bench/comfort_sweep.py [--speeds 13] [--repeats 3] [--json]
 """
 from __future__ import annotations
 
@@ -37,6 +40,9 @@ from maglev_guideway.studies.sweep import SweepSpec, default_workers, run_sweep,
 from maglev_guideway.vehicle import load_vehicle_params  # noqa: E402
 
 IRREGULARITY = (("irregularity.type", "psd"), ("irregularity.psd.preset", "german_low"))
+#: the README example: --set irregularity.psd.preset=german_low --vary irregularity.type=none,psd
+PRESET = (("irregularity.psd.preset", "german_low"),)
+VARIED = (("irregularity.type", ("none", "psd")),)
 
 
 def sweep_case(spec: SweepSpec, executor: str, repeats: int) -> tuple[int, float]:
@@ -67,13 +73,13 @@ def figures_case(vehicle: object, repeats: int) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--speeds", type=int, default=8, help="speeds of the sweep, 10 to 40 m/s (default 8)")
+    parser.add_argument("--speeds", type=int, default=13, help="speeds of the sweep, 10 to 40 m/s (default 13)")
     parser.add_argument("--repeats", type=int, default=3, help="repetitions per case (the median is kept)")
     parser.add_argument("--json", action="store_true", help="print a final JSON line")
     args = parser.parse_args(argv)
 
     vehicle = load_vehicle_params(ROOT / "config" / "vehicle_ems.yaml")
-    spec = SweepSpec(overrides=IRREGULARITY, speeds=tuple(np.linspace(10.0, 40.0, args.speeds).tolist()),
+    spec = SweepSpec(overrides=PRESET, varied=VARIED, speeds=tuple(np.linspace(10.0, 40.0, args.speeds).tolist()),
                      vehicle=vehicle)
     run_sweep(SweepSpec(overrides=IRREGULARITY, speeds=(27.78,), vehicle=vehicle), executor="serial")  # warm-up
     cases = []
@@ -82,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         cases.append({"case": name, "runs": runs, "wall_time_s": wall, "simulations_per_s": runs / wall})
     run_s, figures_s = figures_case(vehicle, args.repeats)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"comfort sweep, shipped EMS car over the shipped guideway, psd german_low, {args.speeds} speeds "
-          f"10..40 m/s; {default_workers()} cores, load average {load:.2f}")
+    print(f"comfort sweep, shipped EMS car over the shipped guideway, irregularity none and psd german_low, "
+          f"{args.speeds} speeds 10..40 m/s; {default_workers()} cores, load average {load:.2f}")
     print(f"{'case':<8} {'runs':>5} {'wall (s)':>9} {'sims/s':>8}")
     for c in cases:
         print(f"{c['case']:<8} {c['runs']:>5} {c['wall_time_s']:>9.3f} {c['simulations_per_s']:>8.2f}")

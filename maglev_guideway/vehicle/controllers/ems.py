@@ -14,9 +14,9 @@ dt rules (:meth:`EmsController.check_dt`):
 
 A train (``train.cars`` > 1) is the same controller over :class:`~maglev_guideway.vehicle.train.TrainDynamics`:
 every car's magnets, one body per car (:attr:`EmsController.car_bodies`), the strong step solving
-every magnet's force of the train together (the numpy path of
-:func:`~maglev_guideway.vehicle.strong.solve_strong_step`: the extension's ``strong_solve`` takes one
-car body).
+every magnet's force of the train together (:func:`~maglev_guideway.vehicle.strong.solve_strong_step`:
+the extension's ``train_strong_solve``, car by car where the cars are independent). The
+monolithic run's compiled loop (:meth:`EmsController.strong_loop_state`) takes one car.
 """
 from __future__ import annotations
 
@@ -134,7 +134,7 @@ class EmsController:
         guess = f_k if self._last_force is None else 2.0 * f_k - self._last_force
         res = solve_strong_step(self._dyn, self._y, float(dt), rail, rail_rate, prediction, self._substeps,
                                 guess=guess, rail_sensitivities=self._sens, single_update=self.single_update,
-                                use_compiled=not self._train)
+                                use_compiled=True)
         # Keep the vehicle's rail sensitivities while Newton converges in ≤ 3 evaluations.
         self._sens = res.rail_sensitivities if res.iterations <= 3 or res.sensitivities_fresh else None
         self._y = res.state
