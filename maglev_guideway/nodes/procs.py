@@ -9,7 +9,6 @@ lives.
 """
 from __future__ import annotations
 
-import ctypes
 import errno
 import fcntl
 import os
@@ -20,6 +19,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Callable, Mapping, Sequence
+
+from .. import linux
 
 LOCK_DIR = Path(os.environ.get("MAGLEV_GUIDEWAY_LOCK_DIR", "/tmp/maglev_guideway_domains"))
 #: Domain ids handed out (Fast DDS on Linux: 0..101 keeps the ports below the ephemeral range;
@@ -86,24 +87,15 @@ def node_command(node: str, ros_args: Sequence[str] = ()) -> list[str]:
     return cmd
 
 
-_PR_SET_PDEATHSIG = 1  #: prctl(2) option: the signal a child gets when its parent dies
-
-
 def _die_with_parent(parent: int) -> Callable[[], None] | None:
     """A ``preexec_fn`` that makes the child get SIGTERM when the parent dies (Linux
-    ``prctl(PR_SET_PDEATHSIG)``), however the parent dies (SIGKILL included); None elsewhere."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        prctl = libc.prctl
-    except (OSError, AttributeError):
+    ``prctl(PR_SET_PDEATHSIG)``, :func:`maglev_guideway.linux.die_with_parent`), however the parent
+    dies (SIGKILL included); None elsewhere."""
+    if linux.libc_function("prctl") is None:  # looked up here, before the fork
         return None
 
     def preexec() -> None:
-        prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent:  # the parent died before prctl took effect
-            os.kill(os.getpid(), signal.SIGTERM)
+        linux.die_with_parent(parent, signal.SIGTERM)
     return preexec
 
 
