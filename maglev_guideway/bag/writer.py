@@ -146,21 +146,8 @@ class BagWriter:
         self._wait_when_full = overflow == "wait"
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
 
-        self._topics: dict[str, _Topic] = {}
-        self._topic_list: list[_Topic] = []
-        for name, spec in topics.items():
-            if isinstance(spec, str):
-                spec = TopicSpec(spec)
-            if not isinstance(name, str) or not name.startswith("/"):
-                raise ValueError(f"topic names must be absolute (start with '/'): {name!r}")
-            t_name = normalize_type_name(spec.type_name)
-            topic = _Topic(name, t_name, qos_from_any(spec.qos), get_definition(t_name))
-            try:
-                topic.cleaner = CdrCleaner(t_name, topic.definition.text)
-            except ValueError:
-                topic.cleaner = None  # e.g. wstring fields: pass bytes through unchanged
-            self._topics[name] = topic
-            self._topic_list.append(topic)
+        self._topic_list = make_topics(topics)
+        self._topics = {t.name: t for t in self._topic_list}
 
         # producer side (caller threads)
         self._queue: deque[tuple[_Topic, int, bytes, bool]] = deque()
@@ -215,7 +202,7 @@ class BagWriter:
             if strict:
                 raise BagWriteError(self._error) from exc
             return
-        self._warm_up_rclpy()
+        warm_up_rclpy(self._topic_list)
         self._thread = threading.Thread(target=self._run, name=f"BagWriter({self._path.name})",
                                         daemon=True)
         self._thread.start()
@@ -279,16 +266,7 @@ class BagWriter:
         ns = int(sim_time_ns)
         if ns < 0:
             raise ValueError(f"sim_time_ns must be >= 0, got {sim_time_ns}")
-        cls = type(message)
-        if cls is bytes:
-            data = message
-        elif cls is bytearray or cls is memoryview:
-            data = bytes(message)
-        else:
-            enc = t.encoders.get(cls)
-            if enc is None:
-                enc = self._make_encoder(t, cls)
-            data = enc(message)
+        data = to_cdr(t, message)
         n = len(data)
         while True:
             with self._plock:
@@ -375,47 +353,6 @@ class BagWriter:
         s = self.status()
         return (f"BagWriter({str(self._path)!r}, ok={s.ok}, written={s.written}, "
                 f"dropped={s.dropped}, closed={s.closed})")
-
-    # ------------------------------------------------------------------------------------
-    # caller-side helpers
-    # ------------------------------------------------------------------------------------
-
-    def _warm_up_rclpy(self) -> None:
-        """If the process uses rclpy, import its serializer and the topics' type support now,
-        so that the first :meth:`write` of each type does not stall the step loop."""
-        if "rclpy" not in sys.modules:
-            return
-        try:
-            from rclpy.serialization import serialize_message  # noqa: F401
-            from rclpy.type_support import check_for_type_support
-        except ImportError:
-            return
-        for t in self._topic_list:
-            pkg, ns, name = t.spec_type.split("/")
-            try:
-                cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
-                check_for_type_support(cls)
-            except Exception:
-                pass
-
-    def _make_encoder(self, t: _Topic, cls: type) -> Callable[[Any], bytes]:
-        ros_name = _rclpy_type_name(cls)
-        if ros_name is not None:
-            if ros_name != t.spec_type:
-                raise TypeError(f"topic {t.name} records {t.spec_type}, got a {ros_name}")
-            from rclpy.serialization import serialize_message
-
-            enc: Callable[[Any], bytes] = serialize_message
-        elif cls in (str, int, float, bool, type(None)):
-            raise TypeError(f"cannot record a {cls.__name__} on {t.name}: pass CDR bytes or a "
-                            f"{t.spec_type} message")
-        else:
-            from mcap_ros2._dynamic import serialize_dynamic
-
-            encoders = serialize_dynamic(t.spec_type, t.definition.text)
-            enc = encoders[t.spec_type]
-        t.encoders[cls] = enc
-        return enc
 
     # ------------------------------------------------------------------------------------
     # error handling
@@ -645,3 +582,82 @@ class BagWriter:
         lock, self._lock = self._lock, None
         if lock is not None:
             lock.release()
+
+
+# ----------------------------------------------------------------------------------------
+# the caller's side, shared with the process writer (.writer_process)
+# ----------------------------------------------------------------------------------------
+
+def make_topics(topics: Mapping[str, TopicSpec | str]) -> list[_Topic]:
+    """The topics of a writer, checked: absolute names, known types (their definitions and CDR
+    cleaners loaded). Raises ValueError (naming the topic) or DefinitionNotFoundError."""
+    out: list[_Topic] = []
+    for name, spec in topics.items():
+        if isinstance(spec, str):
+            spec = TopicSpec(spec)
+        if not isinstance(name, str) or not name.startswith("/"):
+            raise ValueError(f"topic names must be absolute (start with '/'): {name!r}")
+        t_name = normalize_type_name(spec.type_name)
+        topic = _Topic(name, t_name, qos_from_any(spec.qos), get_definition(t_name))
+        try:
+            topic.cleaner = CdrCleaner(t_name, topic.definition.text)
+        except ValueError:
+            topic.cleaner = None  # e.g. wstring fields: pass bytes through unchanged
+        out.append(topic)
+    return out
+
+
+def to_cdr(t: _Topic, message: Any) -> bytes:
+    """``message`` for the topic ``t`` as CDR bytes: bytes as they are, a bytearray/memoryview
+    copied, a message object serialized (:func:`encoder_for`)."""
+    cls = type(message)
+    if cls is bytes:
+        return message
+    if cls is bytearray or cls is memoryview:
+        return bytes(message)
+    enc = t.encoders.get(cls)
+    if enc is None:
+        enc = encoder_for(t, cls)
+    return enc(message)
+
+
+def warm_up_rclpy(topic_list: list[_Topic]) -> None:
+    """If the process uses rclpy, import its serializer and the topics' type support now,
+    so that the first write of each type does not stall the step loop."""
+    if "rclpy" not in sys.modules:
+        return
+    try:
+        from rclpy.serialization import serialize_message  # noqa: F401
+        from rclpy.type_support import check_for_type_support
+    except ImportError:
+        return
+    for t in topic_list:
+        pkg, ns, name = t.spec_type.split("/")
+        try:
+            cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+            check_for_type_support(cls)
+        except Exception:
+            pass
+
+
+def encoder_for(t: _Topic, cls: type) -> Callable[[Any], bytes]:
+    """The CDR encoder of message class ``cls`` on topic ``t`` (cached in ``t.encoders``): rclpy's
+    serializer for an rclpy message of the topic's type, else mcap-ros2-support's dynamic one.
+    Raises TypeError for a message of another type or a plain value."""
+    ros_name = _rclpy_type_name(cls)
+    if ros_name is not None:
+        if ros_name != t.spec_type:
+            raise TypeError(f"topic {t.name} records {t.spec_type}, got a {ros_name}")
+        from rclpy.serialization import serialize_message
+
+        enc: Callable[[Any], bytes] = serialize_message
+    elif cls in (str, int, float, bool, type(None)):
+        raise TypeError(f"cannot record a {cls.__name__} on {t.name}: pass CDR bytes or a "
+                        f"{t.spec_type} message")
+    else:
+        from mcap_ros2._dynamic import serialize_dynamic
+
+        encoders = serialize_dynamic(t.spec_type, t.definition.text)
+        enc = encoders[t.spec_type]
+    t.encoders[cls] = enc
+    return enc

@@ -124,7 +124,7 @@ def _rclpy_type_name(cls: type) -> str | None:
 
 
 class _Topic:
-    """A recorded topic and its counters (the writer thread's state)."""
+    """A recorded topic, its encoders (the caller's side) and its counters (the writer thread's)."""
 
     __slots__ = ("name", "spec_type", "qos", "definition", "cleaner", "channel_id", "count",
                  "seq", "encoders")
