@@ -6,7 +6,8 @@ schemas holding the full concatenated message definitions, ``cdr`` messages, and
 channel metadata ``offered_qos_profiles`` / ``topic_type_hash``. They open in ``ros2 bag``,
 Foxglove, PlotJuggler, ``rosbags`` and ``mcap``.
 
-Recording (in the node; never blocks the step loop)::
+Recording (in the node; never blocks the step loop; :class:`BagWriterProcess`, the same API,
+does the writing in a child process: what the nodes use, see :mod:`.writer_process`)::
 
     from maglev_guideway.bag import BagWriter, TopicSpec, check_writable
 
@@ -33,7 +34,7 @@ Reading (no ROS needed)::
 
 Modules: :mod:`.scan` (the MCAP walk, CRCs), :mod:`.health` (what is missing),
 :mod:`.loader` (:func:`load`), :mod:`.describe` (:func:`info`), :mod:`.recover`,
-:mod:`.writer`, :mod:`.lock`.
+:mod:`.writer`, :mod:`.writer_process`, :mod:`.lock`.
 
 Units are SI; times are seconds in :class:`TopicData` and nanoseconds in the file.
 """
@@ -56,9 +57,11 @@ from .qos import QosProfile
 from .recover import RecoveryReport, recover
 from .scan import find_mcap
 from .writer import BagWriteError, BagWriter, TopicSpec, WriterStatus, check_writable
+from .writer_process import BagWriterProcess
 
 __all__ = [
     "BagWriter",
+    "BagWriterProcess",
     "TopicSpec",
     "WriterStatus",
     "BagWriteError",
