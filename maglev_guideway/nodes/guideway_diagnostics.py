@@ -13,8 +13,9 @@ are ``load_publishers_incompatible``, named with the reason in the waiting messa
 ``ros2 topic pub --qos-reliability best_effort`` is neither "a publisher matched" nor a second
 controller.
 
-Recording: ``recording_ok``, ``recording_queued`` (messages handed to the bag writer that its
-thread has not written yet: a backlog that grows is memory that grows) and ``recording_dropped``.
+Recording: ``recording_ok``, ``recording_queued`` (messages handed to the bag writer that it has
+not written yet, in the node's batch, the pipe and the writer process: a backlog that grows is
+memory that grows) and ``recording_dropped``.
 """
 from __future__ import annotations
 

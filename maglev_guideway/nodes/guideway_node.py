@@ -196,7 +196,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         provenance["probes.positions"] = list(self.sim.probe_positions)    # as used (replay reads them exactly)
         self.recorder = recording.open_recorder(
             self, values["record.path"], values["record.topics"],
-            overflow="wait" if self.mode == "lockstep" else "drop", parameters=provenance)
+            overflow="wait" if self.mode == "lockstep" else "drop", parameters=provenance,
+            writer=values["record.writer"])
         for entry in (topics.GAPS, topics.BODY_MOTION):    # the vehicle's own outputs, recorded here
             if self.recorder is not None and self.recorder.records(entry.name):
                 self.create_subscription(JointState, entry.name, functools.partial(self._record_vehicle, entry.name),

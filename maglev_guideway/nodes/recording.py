@@ -1,41 +1,44 @@
 """In-process MCAP recording of what a node publishes (or receives), through ``maglev_guideway.bag``.
 
-The node hands each message to :class:`maglev_guideway.bag.BagWriter` right where it publishes
-or receives it: no extra DDS traffic, and the log time is the message's sim time. The per-step
-messages are handed over as the CDR bytes that were published or received (serialized once, see
-:mod:`.wire`), so the bag holds exactly what went over the wire. The one topic
-of the loop the guideway neither publishes nor needs, the EMS vehicle's ``vehicle/gaps``, gets a
-subscription of its own when it is to be recorded.
-Lockstep runs record with ``overflow="wait"`` (a complete record matters more than pace),
-realtime runs with ``overflow="drop"`` (never stall the schedule; drops are counted).
+The node hands each message to a bag writer right where it publishes or receives it: no extra
+DDS traffic, and the log time is the message's sim time. The per-step messages are handed over as
+the CDR bytes that were published or received (serialized once, see :mod:`.wire`), so the bag
+holds exactly what went over the wire. The one topic of the loop the guideway neither publishes
+nor needs, the EMS vehicle's ``vehicle/gaps``, gets a subscription of its own when it is to be
+recorded. Lockstep runs record with ``overflow="wait"`` (a complete record matters more than
+pace), realtime runs with ``overflow="drop"`` (never stall the schedule; drops are counted).
 
-Memory: a recording node closes a chunk twice a second, and each chunk passes through buffers
-of a few hundred kB (the chunk, its zstd context and output). glibc's malloc serves blocks of at
-least ``M_MMAP_THRESHOLD`` (128 KiB at start) by ``mmap`` and returns them at ``free``, but it
-raises the threshold to the size of every such block freed (the dynamic threshold,
-mallopt(3)); from then on the chunk buffers come from the heap arenas, where they fragment
-among the small long-lived allocations of the other threads, and the resident size creeps up
-in anonymous memory that tracemalloc does not see (``bench/soak.py`` reports the growth by
-mapping, and ``--tracemalloc`` the Python allocations). :func:`open_recorder` therefore fixes
-the threshold at its initial 128 KiB (glibc only; an explicit ``MALLOC_MMAP_THRESHOLD_`` in the
-environment is left alone). The per-step path allocates nothing that large, so it never pays
-the ``mmap``. What still grows with the recording is the MCAP writer's index of the chunks
-(about 0.5 kB a chunk), which the bag's summary needs at close.
+Where the bag is written (``record.writer``): by default in a child process,
+:class:`maglev_guideway.bag.BagWriterProcess`. The MCAP work (CDR clean-up, ``add_message``,
+chunk compression: about 30 µs a message, 3 messages a step at 1 kHz) then runs under the
+child's own GIL; the node pays a few µs a message to batch the bytes into a pipe. With
+``record.writer: thread`` it runs in a :class:`maglev_guideway.bag.BagWriter` thread of the node,
+under the node's GIL: whenever the step loop lets go of the GIL (a DDS write, the sleep to the
+next deadline) that thread takes it, and the step waits (the 5-minute realtime soak published
+85.7 % of the steps so, 99.993 % without recording).
+
+Memory: glibc's mmap threshold is fixed at its initial 128 KiB where the chunk buffers live (in
+the child, or in the node with the thread writer), so that those buffers of a few hundred kB are
+mapped and unmapped instead of fragmenting the heap (:func:`maglev_guideway.linux.fix_mmap_threshold`
+explains it; ``bench/soak.py`` reports the growth by mapping). What still grows with the
+recording is the MCAP writer's index of the chunks (about 0.5 kB a chunk), which the bag's summary
+needs at close.
 """
 from __future__ import annotations
 
-import ctypes
-import os
-import sys
 from typing import Any, Mapping, Sequence
 
 from rclpy.node import Node
 
 from .. import topics as registry
+from ..linux import MMAP_THRESHOLD, fix_mmap_threshold  # noqa: F401  (re-exported)
+
+#: ``record.writer`` values
+WRITERS = ("process", "thread")
 
 
 class Recorder:
-    """Maps the node's relative topic names to a BagWriter's absolute ones."""
+    """Maps the node's relative topic names to a bag writer's absolute ones."""
 
     def __init__(self, node: Node, writer: Any, names: Mapping[str, str]) -> None:
         self._node = node
@@ -65,7 +68,7 @@ class Recorder:
 
     @property
     def writer(self) -> Any:
-        """The underlying BagWriter."""
+        """The underlying BagWriterProcess or BagWriter."""
         return self._writer
 
     def write(self, topic: str, message: Any, stamp_ns: int | None, clean: bool = True) -> None:
@@ -93,29 +96,12 @@ class Recorder:
             log.error(f"recording failed: {status.error}")
 
 
-#: mallopt(3) parameter number of the mmap threshold (glibc's malloc.h)
-_M_MMAP_THRESHOLD = -3
-#: bytes: glibc's initial mmap threshold (DEFAULT_MMAP_THRESHOLD_MIN), kept fixed while recording
-MMAP_THRESHOLD = 128 * 1024
-
-
-def fix_mmap_threshold(threshold: int = MMAP_THRESHOLD) -> bool:
-    """Fix glibc's mmap threshold at ``threshold`` bytes (no dynamic raise: large transient
-    buffers are mapped and unmapped, never left to fragment the heap); see the module docstring.
-    True if set; False off glibc, or when ``MALLOC_MMAP_THRESHOLD_`` already chose one."""
-    if not sys.platform.startswith("linux") or "MALLOC_MMAP_THRESHOLD_" in os.environ:
-        return False
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
-        return False
-    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold)))
-
-
 def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str = "wait",
-                  parameters: Mapping[str, Any] | None = None) -> Recorder | None:
+                  parameters: Mapping[str, Any] | None = None, writer: str = "process") -> Recorder | None:
     """A :class:`Recorder` for ``topics`` in the bag folder ``path``, or None ('' = off).
+
+    ``writer`` (``record.writer``): ``"process"`` (:class:`~maglev_guideway.bag.BagWriterProcess`)
+    or ``"thread"`` (:class:`~maglev_guideway.bag.BagWriter`); see the module docstring.
 
     A topic that is not recordable (:data:`maglev_guideway.topics.RECORDABLE`) raises ValueError,
     naming it (a bad ``record.topics``: the node exits with status 2); so does a path that cannot
@@ -127,7 +113,7 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
     if not path:
         return None
     try:
-        from ..bag import BagWriter, RecordPathError, TopicSpec, check_writable, provenance
+        from ..bag import BagWriter, BagWriterProcess, RecordPathError, TopicSpec, check_writable, provenance
     except ImportError as exc:  # pragma: no cover - the bag package ships with this one
         node.get_logger().error(f"record.path is set but maglev_guideway.bag is unavailable ({exc})")
         return None
@@ -143,14 +129,21 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
         specs[absolute] = TopicSpec(entry.type, qos=entry.qos)
     if not specs:
         return None
+    if writer not in WRITERS:
+        raise ValueError(f"record.writer: {writer!r} is not one of {', '.join(WRITERS)}")
     check_writable(path)  # RecordPathError (a ValueError) naming the path: exit 2 before the run
     custom = provenance.custom_data(dict(parameters)) if parameters else None
     log = node.get_logger()
-    fix_mmap_threshold()
-    writer = BagWriter(path, specs, overflow=overflow, custom_data=custom,
-                       on_error=lambda exc: log.error(f"recording failed, the run goes on: {exc}"))
-    status = writer.status()
+
+    def on_error(exc: BaseException) -> None:
+        log.error(f"recording failed, the run goes on: {exc}")
+    if writer == "process":
+        bag: Any = BagWriterProcess(path, specs, overflow=overflow, custom_data=custom, on_error=on_error)
+    else:
+        fix_mmap_threshold()
+        bag = BagWriter(path, specs, overflow=overflow, custom_data=custom, on_error=on_error)
+    status = bag.status()
     if not status.ok:
         raise RecordPathError(status.error or f"cannot record to {path}")
-    node.get_logger().info(f"recording {', '.join(specs)} to {path}")
-    return Recorder(node, writer, names)
+    node.get_logger().info(f"recording {', '.join(specs)} to {path} ({writer} writer)")
+    return Recorder(node, bag, names)
