@@ -1,7 +1,8 @@
 """Soak: guideway_node + vehicle_node in realtime at 1 kHz with recording, for a given duration.
 
-Prints, and with --json as the last line: the resident memory (RSS) of both nodes sampled every
-``--sample-s`` seconds and its growth per minute after the first minute (least squares), the
+Prints, and with --json as the last line: the resident memory (RSS) of both nodes, and of the
+guideway's bag writer process (``record.writer: process``, the default; ``rss_recorder_mb``),
+sampled every ``--sample-s`` seconds and its growth per minute after the first minute (least squares), the
 guideway's RSS gained by mapping over the same span (``[heap]``, ``[anon]``, files: from
 /proc/PID/smaps), the fraction of the guideway's steps published, its lateness percentiles per
 minute (p50, p99, p99.9), after the first minute the share of wall time its busiest thread (the
@@ -16,6 +17,7 @@ the lateness (``machine_floor``: the wake-up latency that no step can remove).
     python bench/soak.py --duration 60 --vehicle-config config/vehicle_ems.yaml   # refused at 1 kHz: see --help
     python bench/soak.py --duration 180 --tracemalloc 30   # where the guideway's memory goes
     python bench/soak.py --duration 150 --no-record        # RSS without the recorder (bisecting)
+    python bench/soak.py --duration 60 --record-writer thread   # the bag written by a thread of the node
 
 ``--tracemalloc PERIOD`` runs the guideway under :mod:`tracemalloc` (a wrapper of this bench,
 nothing in the node), traced from 20 s on with a snapshot every PERIOD seconds, and reports the
@@ -110,6 +112,17 @@ def rss_mb(pid: int) -> float:
     except OSError:
         pass
     return float("nan")
+
+
+def children_rss_mb(pid: int) -> float:
+    """Summed RSS (MB) of a process's children (the guideway's bag writer process), NaN if none."""
+    try:
+        kids = [int(c) for task in Path(f"/proc/{pid}/task").iterdir()
+                for c in (task / "children").read_text().split()]
+    except OSError:
+        return float("nan")
+    values = [rss_mb(c) for c in kids]
+    return sum(values) if values else float("nan")
 
 
 def rss_by_mapping(pid: int) -> dict[str, int]:
@@ -240,6 +253,8 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, default=None, help="keep the bag and logs in this folder")
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
     parser.add_argument("--no-record", action="store_true", help="the guideway records nothing (bisecting RSS)")
+    parser.add_argument("--record-writer", choices=("process", "thread"), default=None,
+                        help="the guideway's record.writer (default: the node's default, process)")
     parser.add_argument("--no-vehicle", action="store_true", help="the guideway alone, at zero load (bisecting RSS)")
     parser.add_argument("--tracemalloc", type=float, default=None, metavar="PERIOD",
                         help="run the guideway under tracemalloc, a snapshot every PERIOD s (see above)")
@@ -257,6 +272,8 @@ def main() -> int:
         gw_args = ["-p", "mode:=realtime", "-p", f"summary_path:={summary}", "-p", f"load.length:={length!r}"]
         if not args.no_record:
             gw_args += ["-p", f"record.path:={bag}"]
+            if args.record_writer:
+                gw_args += ["-p", f"record.writer:={args.record_writer}"]
         command = procs.node_command("guideway_node", gw_args)
         if args.tracemalloc is not None:
             trace_dir = work / "tracemalloc"
@@ -271,13 +288,14 @@ def main() -> int:
         floor = subprocess.Popen([sys.executable, "-c", FLOOR_PROBE, repr(max(1.0, args.duration - 2.0))],
                                  stdout=subprocess.PIPE, text=True)
         t0 = time.monotonic()
-        samples: dict[str, list[tuple[float, float]]] = {"guideway": [], "vehicle": []}
+        samples: dict[str, list[tuple[float, float]]] = {"guideway": [], "vehicle": [], "recorder": []}
         maps: list[dict[str, int]] = []      # the guideway's RSS by mapping after the first minute, and at the end
         sched: list[tuple[float, dict[int, tuple[float, float]]]] = []   # its threads' CPU and wait, after 1 min
         while time.monotonic() - t0 < args.duration and guideway.poll() is None:
             t = time.monotonic() - t0
             samples["guideway"].append((t, rss_mb(guideway.pid)))
             samples["vehicle"].append((t, rss_mb(vehicle.pid) if vehicle is not None else float("nan")))
+            samples["recorder"].append((t, children_rss_mb(guideway.pid)))
             if t >= 60.0:
                 sched.append((t, thread_schedstat(guideway.pid)))
             if t >= 60.0 and not maps:
@@ -307,6 +325,8 @@ def main() -> int:
         "rss_vehicle_mb": [round(m, 1) for _, m in samples["vehicle"]],
         "rss_growth_guideway_mb_per_min": growth_per_minute(samples["guideway"]),
         "rss_growth_vehicle_mb_per_min": growth_per_minute(samples["vehicle"]),
+        "rss_recorder_mb": [round(m, 1) for _, m in samples["recorder"]],
+        "rss_growth_recorder_mb_per_min": growth_per_minute(samples["recorder"]),
         "rss_growth_guideway_by_mapping_kb": mapping_growth(*maps) if len(maps) == 2 else None,
         **(busiest_thread_shares(sched[0], sched[-1]) if len(sched) >= 2 else {}),
         "load_average_1min": os.getloadavg()[0],
