@@ -80,6 +80,14 @@ def test_flush_puts_everything_on_disk_and_status_follows(tmp_path: Path) -> Non
     assert not w.flush()                                    # closed
 
 
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="Linux scheduling classes")
+def test_an_idle_child_runs_at_sched_idle(tmp_path: Path) -> None:
+    with BagWriterProcess(tmp_path / "bag", TOPICS, fsync=False, idle=True) as w:
+        assert w.pid is not None and os.sched_getscheduler(w.pid) == os.SCHED_IDLE
+        assert w.write("/clock", 0, clock(0))
+    assert w.status().written == 1
+
+
 def test_programming_errors_raise_in_the_caller(tmp_path: Path) -> None:
     with BagWriterProcess(tmp_path / "bag", TOPICS, fsync=False) as w:
         with pytest.raises(KeyError, match="/nope"):
@@ -198,3 +206,20 @@ def test_a_child_killed_outright_is_an_error_and_its_bag_recovers(tmp_path: Path
     assert len(errors) == 1 and not w.close().ok
     report = recover(bag)
     assert report.to_dict() and info(bag).complete and len(load(bag, allow_partial=True)["/clock"].log_time) == 200
+
+
+def test_a_child_terminated_finishes_the_bag_and_the_writer_reports_it(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    w = BagWriterProcess(bag, TOPICS, fsync=False, batch_period=3600.0, batch_bytes=1 << 30)
+    for k in range(300):
+        w.write("/clock", k * 1_000_000, clock(k * 1_000_000))
+    with w._plock:                                          # the batch into the pipe, unread yet
+        assert w._push(block=True)
+    assert w.pid is not None
+    os.kill(w.pid, signal.SIGTERM)                          # as PR_SET_PDEATHSIG sends it
+    wait_until(lambda: not w.ok, 30.0, "the writer to notice the end of its child")
+    assert "ended unexpectedly" in w.error and str(bag) in w.error
+    assert w.write("/clock", 1, clock(1)) is False
+    w.close()
+    assert info(bag).complete and lock_holder(bag) is None
+    assert len(load(bag)["/clock"].log_time) == 300         # what the pipe held was kept

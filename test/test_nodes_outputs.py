@@ -4,6 +4,7 @@ from __future__ import annotations
 import struct
 import threading
 
+import pytest
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -86,7 +87,8 @@ def test_a_probes_subscriber_that_joins_mid_run_gets_every_step_from_its_first(r
     assert list(probes[-1].name) == ["bridge@12.000", "rail@12.000"]
 
 
-def test_the_recording_holds_the_very_bytes_that_were_published(ros, tmp_path):
+@pytest.mark.parametrize("writer", ["process", "thread"])     # record.writer: a child process, a thread
+def test_the_recording_holds_the_very_bytes_that_were_published(ros, tmp_path, writer):
     received: dict[str, dict[int, bytes]] = {"/guideway/rail_at_magnets": {}, "/guideway/probes": {},
                                              "/clock": {}}
     lock = threading.Lock()
@@ -107,7 +109,7 @@ def test_the_recording_holds_the_very_bytes_that_were_published(ros, tmp_path):
     ros.node.create_subscription(JointState, "guideway/probes", keep("/guideway/probes"), KEEP_ALL, raw=True)
     ros.node.create_subscription(Clock, "/clock", keep("/clock", clock=True), CLOCK_QOS, raw=True)
     bag = tmp_path / "bag"
-    guideway = ros.start("guideway_node", ["-p", f"record.path:={bag}"])
+    guideway = ros.start("guideway_node", ["-p", f"record.path:={bag}", "-p", f"record.writer:={writer}"])
     vehicle = Controller(ros)
     vehicle.connect()
     wait_until(lambda: ros.node.count_publishers("guideway/probes") >= 1, 10.0, "the probes publisher")

@@ -13,7 +13,7 @@ chunking, the index, the metadata, the lock file and the error handling.
 
 The transport is a pipe of records, each ``<u32 length, i64 log time ns, u16 topic index,
 u8 flags>`` (15 bytes) followed by the CDR bytes. :meth:`BagWriterProcess.write` appends a record
-to a ``bytearray`` (a few µs: the node's own cost per message) and hands the batch to the pipe,
+to a ``bytearray`` (3–5 µs measured: the node's own cost per message) and hands the batch to the pipe,
 non-blocking, once it holds ``batch_bytes`` (64 KiB) or its first record is ``batch_period``
 (10 ms) old; ``os.write`` releases the GIL while the kernel copies. At 1 kHz and 3 messages a
 step that is one system call per 10 ms instead of 3000 GIL hand-overs a second. The same pipe
@@ -32,6 +32,15 @@ thread of the node that sleeps in ``poll`` and wakes about 20 times a second): i
 which :attr:`error` / :attr:`ok` / :meth:`status` then report and ``on_error`` receives (the
 node's ``/diagnostics`` turn ERROR; the run goes on). A child that ends without being asked is an
 error too, naming the bag and the exit status.
+
+Scheduling (``idle``, what a realtime node asks for): writing to the pipe wakes the child, and
+Linux may put a task woken through a pipe on the waker's CPU (a synchronous wake-up) and, as a
+task that slept, let it preempt the running one, so a child at the default priority can take the
+step thread's core for each batch (about 30 messages every 10 ms, at ~30 µs each). At
+``SCHED_IDLE`` it runs only on CPU time that no other task wants (the two nodes leave part of the
+2-core machine free) and never preempts a step; if the machine is saturated its backlog waits in
+the pipe and the node's batch (the loop's 3 messages are ~330 B a step, 330 kB/s: the 64 MB of
+``max_queue_bytes`` last minutes before anything is dropped).
 
 The child ends with the node however the node ends: the data pipe's only writer is the node, so
 the node's death (SIGKILL included) is end-of-file for the child, which then closes the bag
@@ -116,8 +125,10 @@ class BagWriterProcess:
         batch_bytes: the batch is handed to the pipe once it holds this many bytes...
         batch_period: s; ...or once its first record is this old (also checked 20 times a
             second by the report thread, so that a pause in writing does not hold a batch back).
-        nice: added to the child's nice value (0: none), to favour the node's threads on a
-            busy machine.
+        idle: run the child at ``SCHED_IDLE`` (Linux; else at nice 19): it then runs only on CPU
+            time that no other task wants and never preempts the step thread (see the module
+            docstring). For ``overflow="drop"``: a starved child's backlog stays in the batch
+            (``max_queue_bytes``, then drops). With ``"wait"`` it would slow the caller.
         mmap_threshold: fix glibc's mmap threshold in the child (see the module docstring).
         start_timeout: s to wait for the child to open the bag.
 
@@ -145,7 +156,7 @@ class BagWriterProcess:
         overflow: str = "drop",
         batch_bytes: int = 1 << 16,
         batch_period: float = 0.01,
-        nice: int = 0,
+        idle: bool = False,
         mmap_threshold: bool = True,
         start_timeout: float = 60.0,
     ) -> None:
@@ -200,7 +211,7 @@ class BagWriterProcess:
                        "max_queue_bytes": int(max_queue_bytes), "fsync": bool(fsync),
                        "metadata_period": float(metadata_period), "overwrite": bool(overwrite),
                        "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()}},
-            "nice": int(nice), "mmap_threshold": bool(mmap_threshold),
+            "idle": bool(idle), "mmap_threshold": bool(mmap_threshold),
         }
         try:
             self._start(config, start_timeout)
@@ -493,6 +504,9 @@ class BagWriterProcess:
                     self._child_closed = True
                 self._cv.notify_all()
             if kind == "closed":
+                if not self._closing:   # e.g. SIGTERM to the child: it finished the bag, unasked
+                    self._fail(BagWriteError("it finished the bag unasked"),
+                               f"the bag writer process for {self._path} ended unexpectedly")
                 break
         rc = None
         if self._proc is not None:
@@ -558,64 +572,97 @@ def _child(data_fd: int, report_fd: int, parent: int) -> int:
             except OSError:
                 pass  # the node is gone; the bag is still finished
 
-    data = b""
-    received = 0
-    writer: BagWriter | None = None
-    names: list[str] = []
+    # what the loop has read and how far it has acted on it, kept where a SIGTERM can find it
+    state: dict[str, Any] = {"writer": None, "names": [], "received": 0, "data": b"", "off": 0}
+
+    def consume() -> bool:
+        """Act on the whole records in ``state["data"]``, keep the rest; True: the end."""
+        data = state["data"]
+        while len(data) - state["off"] >= _HEADER.size:
+            off = state["off"]
+            n, ns, index, flags = _HEADER.unpack_from(data, off)
+            end = off + _HEADER.size + n
+            if end > len(data):
+                break
+            state["off"] = end     # before acting: a SIGTERM meanwhile loses it, never repeats it
+            writer: BagWriter | None = state["writer"]
+            if index < len(state["names"]):
+                assert writer is not None
+                writer.write(state["names"][index], ns, data[off + _HEADER.size:end], bool(flags & _FLAG_CLEAN))
+                state["received"] += 1
+            elif index == _CONFIG:
+                writer, names = _open(pickle.loads(data[off + _HEADER.size:end]), send, linux)
+                state.update(writer=writer, names=names)
+                send(("opened", writer.status(), state["received"]))
+                if not writer.ok:
+                    state["writer"] = None     # nothing to finish
+                    return True
+            elif index == _FLUSH:
+                assert writer is not None
+                ok = writer.flush(timeout=None)
+                send(("flushed", ns, ok, writer.status(), state["received"]))
+            elif index == _CLOSE:
+                return True
+        state["data"], state["off"] = data[state["off"]:], 0
+        return False
+
+    def read(timeout: float | None) -> bool:
+        """Append what the pipe holds (waiting up to ``timeout``); False at end of file."""
+        if timeout is not None and not select.select((data_fd,), (), (), timeout)[0]:
+            return True
+        chunk = os.read(data_fd, _READ_SIZE)
+        if chunk:
+            state["data"] = state["data"] + chunk if state["data"] else chunk
+        return bool(chunk)
+
     last_report = time.monotonic()
     try:
-        while True:
-            off = 0
-            while len(data) - off >= _HEADER.size:
-                n, ns, index, flags = _HEADER.unpack_from(data, off)
-                end = off + _HEADER.size + n
-                if end > len(data):
-                    break
-                if index < len(names):
-                    assert writer is not None
-                    writer.write(names[index], ns, data[off + _HEADER.size:end], bool(flags & _FLAG_CLEAN))
-                    received += 1
-                elif index == _CONFIG:
-                    writer, names = _open(pickle.loads(data[off + _HEADER.size:end]), send, linux)
-                    send(("opened", writer.status(), received))
-                    if not writer.ok:
-                        return 0
-                elif index == _FLUSH:
-                    assert writer is not None
-                    ok = writer.flush(timeout=None)
-                    send(("flushed", ns, ok, writer.status(), received))
-                elif index == _CLOSE:
-                    assert writer is not None
-                    status = writer.close(timeout=None)
-                    send(("closed", status, received))
-                    return 0
-                off = end
-            data = data[off:]
+        while not consume():
             now = time.monotonic()
-            if writer is not None and now - last_report >= _REPORT_PERIOD:
-                send(("status", writer.status(), received))
+            if state["writer"] is not None and now - last_report >= _REPORT_PERIOD:
+                send(("status", state["writer"].status(), state["received"]))
                 last_report = now
-            ready, _, _ = select.select((data_fd,), (), (), _REPORT_PERIOD)
-            if ready:
-                chunk = os.read(data_fd, _READ_SIZE)
-                if not chunk:
-                    break  # end of file: the node has gone without closing
-                data = data + chunk if data else chunk
+            if not read(_REPORT_PERIOD):
+                break  # end of file: the node has gone without closing
     except _Stop:
-        pass
+        # SIGTERM (the parent died: PR_SET_PDEATHSIG): keep what the pipe still holds
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        try:
+            os.set_blocking(data_fd, False)
+            while not consume() and read(None):
+                pass
+        except OSError:  # BlockingIOError: the pipe is empty
+            pass
+    writer = state["writer"]
     if writer is not None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # finish the bag whatever comes now
+        _normal_priority()
         status = writer.close(timeout=None)
-        send(("closed", status, received))
+        send(("closed", status, state["received"]))
     return 0
 
 
+def _normal_priority() -> None:
+    """Back from ``SCHED_IDLE`` for the close (the backlog is written now, not when the machine is
+    idle), where the system allows it (an unprivileged process needs RLIMIT_NICE for it)."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for tid in tids:
+            if os.sched_getscheduler(tid) == os.SCHED_IDLE:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+
+
 def _open(config: dict[str, Any], send: Callable[[tuple], None], linux: Any) -> tuple[BagWriter, list[str]]:
-    if config.get("nice"):
+    if config.get("idle"):
         try:
-            os.nice(int(config["nice"]))
-        except OSError:
-            pass
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except (AttributeError, OSError):
+            try:
+                os.nice(19)
+            except OSError:
+                pass
     if config.get("mmap_threshold"):
         linux.fix_mmap_threshold()
     topics = {name: TopicSpec(type_name, qos) for name, type_name, qos in config["topics"]}

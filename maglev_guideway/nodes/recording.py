@@ -138,7 +138,9 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
     def on_error(exc: BaseException) -> None:
         log.error(f"recording failed, the run goes on: {exc}")
     if writer == "process":
-        bag: Any = BagWriterProcess(path, specs, overflow=overflow, custom_data=custom, on_error=on_error)
+        # realtime: the child at SCHED_IDLE never preempts the step thread (bag.writer_process)
+        bag: Any = BagWriterProcess(path, specs, overflow=overflow, custom_data=custom, on_error=on_error,
+                                    idle=overflow == "drop")
     else:
         fix_mmap_threshold()
         bag = BagWriter(path, specs, overflow=overflow, custom_data=custom, on_error=on_error)
