@@ -73,7 +73,11 @@ from typing import Any, Callable, Mapping
 from .writer import BagWriter, make_topics, to_cdr, warm_up_rclpy
 from .writer_support import _COMPRESSION, BagWriteError, TopicSpec, WriterStatus, mcap_file_name
 
-__all__ = ["BagWriterProcess"]
+__all__ = ["BagWriterProcess", "WRITER_KINDS"]
+
+#: Where a node's bag is written (its ``record.writer`` parameter): ``process`` (a
+#: :class:`BagWriterProcess`) or ``thread`` (a :class:`~.writer.BagWriter` in the node).
+WRITER_KINDS: tuple[str, ...] = ("process", "thread")
 
 #: a record's header: payload length, log time (ns), topic index (or a control code), flags
 _HEADER = struct.Struct("<IqHB")

@@ -8,6 +8,7 @@ post-set callback; the others are read-only.
 from __future__ import annotations
 
 from .. import topics
+from ..bag.writer_process import WRITER_KINDS
 from ..config import ParamSpec
 from ..model import MODEL_KEY_SPECS
 
@@ -67,7 +68,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     NodeParam("record.path", "", "", "folder of an MCAP rosbag2 recording of record.topics ('' = off)"),
     NodeParam("record.writer", "process", "", "where the bag is written: process (a child process with its own "
               "GIL: the step loop pays a few us a message) or thread (a thread of this node, under its GIL)",
-              choices=("process", "thread")),
+              choices=WRITER_KINDS),
     NodeParam("realtime.forecast_horizon", 5, "", "realtime: steps H of guideway/rail_forecast (published while a "
               "controller subscribes; it must cover the controller's lead plus the rail's transport delay plus 1)",
               1, 20),

@@ -31,10 +31,11 @@ from typing import Any, Mapping, Sequence
 from rclpy.node import Node
 
 from .. import topics as registry
+from ..bag.writer_process import WRITER_KINDS
 from ..linux import MMAP_THRESHOLD, fix_mmap_threshold  # noqa: F401  (re-exported)
 
 #: ``record.writer`` values
-WRITERS = ("process", "thread")
+WRITERS = WRITER_KINDS
 
 
 class Recorder:
