@@ -1,7 +1,7 @@
 """Soak: guideway_node + vehicle_node in realtime at 1 kHz with recording, for a given duration.
 
 Prints, and with --json as the last line: the resident memory (RSS) of both nodes, and of the
-guideway's bag writer process (``record.writer: process``, the default; ``rss_recorder_mb``),
+guideway's bag writer process (with ``--record-writer process``; ``rss_recorder_mb``),
 sampled every ``--sample-s`` seconds and its growth per minute after the first minute (least squares), the
 guideway's RSS gained by mapping over the same span (``[heap]``, ``[anon]``, files: from
 /proc/PID/smaps), the fraction of the guideway's steps published, its lateness percentiles per
@@ -17,7 +17,7 @@ the lateness (``machine_floor``: the wake-up latency that no step can remove).
     python bench/soak.py --duration 60 --vehicle-config config/vehicle_ems.yaml   # refused at 1 kHz: see --help
     python bench/soak.py --duration 180 --tracemalloc 30   # where the guideway's memory goes
     python bench/soak.py --duration 150 --no-record        # RSS without the recorder (bisecting)
-    python bench/soak.py --duration 60 --record-writer thread   # the bag written by a thread of the node
+    python bench/soak.py --duration 60 --record-writer process  # the bag written by a child process
 
 ``--tracemalloc PERIOD`` runs the guideway under :mod:`tracemalloc` (a wrapper of this bench,
 nothing in the node), traced from 20 s on with a snapshot every PERIOD seconds, and reports the
@@ -254,7 +254,7 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
     parser.add_argument("--no-record", action="store_true", help="the guideway records nothing (bisecting RSS)")
     parser.add_argument("--record-writer", choices=("process", "thread"), default=None,
-                        help="the guideway's record.writer (default: the node's default, process)")
+                        help="the guideway's record.writer (default: the node's default, thread)")
     parser.add_argument("--no-vehicle", action="store_true", help="the guideway alone, at zero load (bisecting RSS)")
     parser.add_argument("--tracemalloc", type=float, default=None, metavar="PERIOD",
                         help="run the guideway under tracemalloc, a snapshot every PERIOD s (see above)")

@@ -93,5 +93,5 @@
       max_magnets: 1000            # magnets per message
     record:
       path: ''                     # MCAP rosbag2 folder ('' = no recording); in-process, log time = sim time
-      writer: process              # process: the MCAP written by a child process (own GIL); thread: by a thread of the node
+      writer: thread               # thread: the MCAP written by a thread of the node; process: by a child process (own GIL)
       topics: [vehicle/magnet_loads, guideway/rail_at_magnets, guideway/probes, guideway/profile, vehicle/gaps, vehicle/body_motion, /clock, /diagnostics]

@@ -66,7 +66,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "subscribes <ns>/vehicle/magnet_loads and publishes <ns>/guideway/rail_at_magnets (and "
               "rail_prediction) per vehicle, and in lockstep waits for every one of them each step"),
     NodeParam("record.path", "", "", "folder of an MCAP rosbag2 recording of record.topics ('' = off)"),
-    NodeParam("record.writer", "process", "", "where the bag is written: process (a child process with its own "
+    NodeParam("record.writer", "thread", "", "where the bag is written: process (a child process with its own "
               "GIL: the step loop pays a few us a message) or thread (a thread of this node, under its GIL)",
               choices=WRITER_KINDS),
     NodeParam("realtime.forecast_horizon", 5, "", "realtime: steps H of guideway/rail_forecast (published while a "

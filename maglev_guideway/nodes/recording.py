@@ -8,14 +8,17 @@ nor needs, the EMS vehicle's ``vehicle/gaps``, gets a subscription of its own wh
 recorded. Lockstep runs record with ``overflow="wait"`` (a complete record matters more than
 pace), realtime runs with ``overflow="drop"`` (never stall the schedule; drops are counted).
 
-Where the bag is written (``record.writer``): by default in a child process,
-:class:`maglev_guideway.bag.BagWriterProcess`. The MCAP work (CDR clean-up, ``add_message``,
-chunk compression: about 30 µs a message, 3 messages a step at 1 kHz) then runs under the
-child's own GIL; the node pays a few µs a message to batch the bytes into a pipe. With
-``record.writer: thread`` it runs in a :class:`maglev_guideway.bag.BagWriter` thread of the node,
-under the node's GIL: whenever the step loop lets go of the GIL (a DDS write, the sleep to the
-next deadline) that thread takes it, and the step waits (the 5-minute realtime soak published
-85.7 % of the steps so, 99.993 % without recording).
+Where the bag is written (``record.writer``): by default (``thread``) in a
+:class:`maglev_guideway.bag.BagWriter` thread of the node, under the node's GIL: whenever the step
+loop lets go of the GIL (a DDS write, the sleep to the next deadline) that thread takes it, and
+the step waits (the 5-minute realtime soak published 85.7 % of the steps so, 99.993 % without
+recording). With ``record.writer: process`` it runs in a child process,
+:class:`maglev_guideway.bag.BagWriterProcess`: the MCAP work (CDR clean-up, ``add_message``, chunk
+compression: about 30 µs a message, 3 messages a step at 1 kHz) then runs under the child's own
+GIL, and the node pays a few µs a message to batch the bytes into a pipe. That needs a core to
+spare: on a 2-core machine that the two 1 kHz nodes saturate, the child (at idle priority in
+realtime, so as not to take a step's core) falls behind and the node's queue grows, bounded by
+``max_queue_bytes`` (README, "Recording").
 
 Memory: glibc's mmap threshold is fixed at its initial 128 KiB where the chunk buffers live (in
 the child, or in the node with the thread writer), so that those buffers of a few hundred kB are
