@@ -75,7 +75,43 @@ def _close_open_writers() -> None:  # pragma: no cover - exercised at interprete
             pass
 
 
-class BagWriter:
+class WriterFace:
+    """The read-only face both bag writers share (:class:`BagWriter` here, and
+    :class:`~.writer_process.BagWriterProcess`, which writes in a child process): the bag's paths,
+    the first error and the declared topics, from the attributes each sets up."""
+
+    _path: Path
+    _mcap_name: str
+    _error: str | None
+    _topic_list: list[Any]
+
+    @property
+    def path(self) -> Path:
+        """The bag folder."""
+        return self._path
+
+    @property
+    def mcap_path(self) -> Path:
+        """The ``.mcap`` file inside the bag folder."""
+        return self._path / self._mcap_name
+
+    @property
+    def ok(self) -> bool:
+        """``True`` while no error has happened (in the writer, or in its child process)."""
+        return self._error is None
+
+    @property
+    def error(self) -> str | None:
+        """The first error (one line, the path named), or ``None``."""
+        return self._error
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """``{topic: type name}``."""
+        return {t.name: t.spec_type for t in self._topic_list}
+
+
+class BagWriter(WriterFace):
     """Record messages into a rosbag2 bag folder without blocking the caller.
 
     Args:
@@ -211,31 +247,6 @@ class BagWriter:
     # ------------------------------------------------------------------------------------
     # public API
     # ------------------------------------------------------------------------------------
-
-    @property
-    def path(self) -> Path:
-        """The bag folder."""
-        return self._path
-
-    @property
-    def mcap_path(self) -> Path:
-        """The ``.mcap`` file inside the bag folder."""
-        return self._path / self._mcap_name
-
-    @property
-    def ok(self) -> bool:
-        """``True`` while no error has happened."""
-        return self._error is None
-
-    @property
-    def error(self) -> str | None:
-        """The first error (one line), or ``None``."""
-        return self._error
-
-    @property
-    def topics(self) -> dict[str, str]:
-        """``{topic: type name}``."""
-        return {t.name: t.spec_type for t in self._topic_list}
 
     def write(self, topic: str, sim_time_ns: int, message: Any, clean: bool = True) -> bool:
         """Hand one message over for recording; never blocks, never raises for I/O.

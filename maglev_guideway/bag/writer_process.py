@@ -70,7 +70,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from .writer import BagWriter, make_topics, to_cdr, warm_up_rclpy
+from .writer import BagWriter, WriterFace, make_topics, to_cdr, warm_up_rclpy
 from .writer_support import _COMPRESSION, BagWriteError, TopicSpec, WriterStatus, mcap_file_name
 
 __all__ = ["BagWriterProcess", "WRITER_KINDS"]
@@ -119,7 +119,7 @@ def _describe_exit(rc: int | None) -> str:
     return f"exit code {rc}"
 
 
-class BagWriterProcess:
+class BagWriterProcess(WriterFace):
     """:class:`~maglev_guideway.bag.BagWriter`'s API, with the writing in a child process.
 
     Takes :class:`BagWriter`'s arguments (``max_queue`` applies to the child's queue,
@@ -236,31 +236,6 @@ class BagWriterProcess:
     # ------------------------------------------------------------------------------------
     # public API (BagWriter's)
     # ------------------------------------------------------------------------------------
-
-    @property
-    def path(self) -> Path:
-        """The bag folder."""
-        return self._path
-
-    @property
-    def mcap_path(self) -> Path:
-        """The ``.mcap`` file inside the bag folder."""
-        return self._path / self._mcap_name
-
-    @property
-    def ok(self) -> bool:
-        """``True`` while no error has happened (here or in the child)."""
-        return self._error is None
-
-    @property
-    def error(self) -> str | None:
-        """The first error (one line, the path named), or ``None``."""
-        return self._error
-
-    @property
-    def topics(self) -> dict[str, str]:
-        """``{topic: type name}``."""
-        return {t.name: t.spec_type for t in self._topic_list}
 
     @property
     def pid(self) -> int | None:

@@ -164,7 +164,7 @@ static void step_loop(Loop *L)
         for (Py_ssize_t j = 0; j < n; j++) f[j] = have_last ? 2.0 * force[j] - last[j] : force[j];
         memcpy(y0, y, (size_t)size * sizeof(double));
         StrongInfo info;
-        strong_core(ep, y0, dt, rk, rk + n, force, pred + n, pred + 2 * n, pred + 3 * n, pred + 3 * n + nn,
+        strong_core(ep, 1, y0, dt, rk, rk + n, force, pred + n, pred + 2 * n, pred + 3 * n, pred + 3 * n + nn,
                     substeps, f, sens, &have_sens, tol, max_it, single_update, y1, r1, v1, gmin, gmax, flags,
                     core, piv, &info);
         last_update = info.update;
@@ -323,7 +323,7 @@ static PyObject *coupled_run(PyObject *self, PyObject *args)
     {
         const size_t scratch_doubles = rail_scratch(&p, n) + predict_scratch(&p, n) + (size_t)z.n_state
                                        + (size_t)(2 * size + 12 * n + 2 * nn + 2 * nf * n)
-                                       + (size_t)STRONG_SCRATCH(n, size);
+                                       + (size_t)STRONG_SCRATCH(n, 1);
         ws = malloc(scratch_doubles * sizeof(double));
         flags = calloc((size_t)(2 * n), 1);
         piv = malloc((size_t)n * sizeof(Py_ssize_t));

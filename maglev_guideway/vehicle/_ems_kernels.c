@@ -669,243 +669,6 @@ static void lu_solve(Py_ssize_t n, const double *lu, const Py_ssize_t *piv, cons
 static double min_nan(double a, double b) { return (a != a || b != b) ? NAN : (a < b ? a : b); }
 static double max_nan(double a, double b) { return (a != a || b != b) ? NAN : (a > b ? a : b); }
 
-/* The outcome of strong_core. */
-typedef struct {
-    Py_ssize_t iterations;  /* residual evaluations (integrations of the step) */
-    double update;          /* N, size of the last Newton update (max over magnets; NaN if not finite) */
-    int fresh;              /* the sensitivities were computed in this call */
-    int converged;
-} StrongInfo;
-
-/* Doubles of scratch strong_core needs (flags: 2n bytes; piv: n). */
-#define STRONG_SCRATCH(n, size) ((size) + 14 * (n) + (n) * (n) + RAMP_SCRATCH(n, size))
-
-/* strong.solve_strong_step (the Newton iteration on the end force, module docstring of
- * maglev_guideway.vehicle.strong) on C arrays, for strong_solve and for the coupled run of
- * maglev_guideway.studies._coupled_kernels:
- *
- *   y0 (size): y_k; r0, v0 (n): the rail at t_k; fk, defl, rate (n), S, Sp (n x n): the
- *   RailPrediction; f (n): in the start guess, out F_{k+1}; sens (2n^2 + 2 size n): D_r, D_v
- *   (n x n), Y_r, Y_v (size x n), read when *have_sens (Y_r, Y_v only with single_update), else
- *   computed at the first iterate by forward differences (then *have_sens = info->fresh = 1);
- *   out y1 (size), r1, v1, gmin, gmax (n), flags (n, of 2n bytes: the upper half is scratch).
- *   tol: N, absolute bound of the Newton update. Each residual is solve_strong_step's: the affine
- *   rail, the ramp integration, the rail force; the sensitivities are rail_end_sensitivities' (the
- *   base integration is the residual's own, the same doubles). info->converged = 0: the caller
- *   raises (y1, r1, v1, f then hold the last iterate). */
-static void strong_core(const Ems *e, const double *y0, double dt, const double *r0, const double *v0,
-                        const double *fk, const double *defl, const double *rate, const double *S,
-                        const double *Sp, Py_ssize_t substeps, double *f, double *sens, int *have_sens,
-                        double tol, Py_ssize_t max_it, int single_update, double *y1, double *r1, double *v1,
-                        double *gmin, double *gmax, unsigned char *flags, double *w, Py_ssize_t *piv,
-                        StrongInfo *info)
-{
-    const Py_ssize_t n = e->n, size = 4 * n + 4, nn = n * n;
-    double *yp = w, *df = yp + size, *g = df + n, *step = g + n, *rp = step + n, *vp = rp + n, *fp = vp + n;
-    double *pmin = fp + n, *pmax = pmin + n, *fr = pmax + n, *sdf = fr + n, *jac = sdf + 2 * n;
-    double *ramp = jac + nn;          /* 14 n + size + n^2, then RAMP_SCRATCH */
-    double *Dr = sens, *Dv = Dr + nn, *Yr = Dv + nn, *Yv = Yr + size * n;
-    unsigned char *pflags = flags + n;
-    double update = INFINITY;
-    int converged = 0, have_jac = 0;
-    info->fresh = 0;
-    memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
-    memcpy(r1, defl, (size_t)n * sizeof(double));
-    memcpy(v1, rate, (size_t)n * sizeof(double));
-    memset(gmin, 0, (size_t)n * sizeof(double));
-    memset(gmax, 0, (size_t)n * sizeof(double));
-    memset(flags, 0, (size_t)n);
-    Py_ssize_t it = 0, iterations = 0;
-    for (it = 1; it <= max_it; it++) {
-        /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
-        for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
-        affine(n, defl, S, df, r1);
-        affine(n, rate, Sp, df, v1);
-        memcpy(y1, y0, (size_t)size * sizeof(double));
-        ramp_core(e, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, ramp);
-        rail_force_core(e, y1, r1, v1, fr);
-        for (Py_ssize_t j = 0; j < n; j++) g[j] = f[j] - fr[j];
-        if (!have_jac) {
-            if (!*have_sens) {                           /* rail_end_sensitivities at (r1, v1) */
-                for (Py_ssize_t j = 0; j < n; j++) {
-                    for (int kind = 0; kind < 2; kind++) {
-                        const double h = kind ? 1e-5 : 1e-7;
-                        double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
-                        memcpy(rp, r1, (size_t)n * sizeof(double));
-                        memcpy(vp, v1, (size_t)n * sizeof(double));
-                        if (kind) vp[j] += h; else rp[j] += h;
-                        memcpy(yp, y0, (size_t)size * sizeof(double));
-                        ramp_core(e, yp, dt, r0, v0, rp, vp, substeps, pmin, pmax, pflags, ramp);
-                        rail_force_core(e, yp, rp, vp, fp);
-                        for (Py_ssize_t i = 0; i < n; i++) D[i * n + j] = (fp[i] - fr[i]) / h;
-                        for (Py_ssize_t i = 0; i < size; i++) Y[i * n + j] = (yp[i] - y1[i]) / h;
-                    }
-                }
-                *have_sens = info->fresh = 1;
-            }
-            /* J = (I - D_r S) - D_v S' (restrict: the scratch rows alias nothing, so the k loops vectorise) */
-            for (Py_ssize_t i = 0; i < n; i++) {
-                double *restrict row = jac + i * n, *restrict t0 = sdf, *restrict t1 = sdf + n;
-                const double *restrict s0 = S, *restrict s1 = Sp;
-                for (Py_ssize_t k = 0; k < n; k++) { t0[k] = 0.0; t1[k] = 0.0; }
-                for (Py_ssize_t j = 0; j < n; j++) {
-                    const double a = Dr[i * n + j], b = Dv[i * n + j];
-                    for (Py_ssize_t k = 0; k < n; k++) { t0[k] += a * s0[j * n + k]; t1[k] += b * s1[j * n + k]; }
-                }
-                for (Py_ssize_t k = 0; k < n; k++) row[k] = ((i == k ? 1.0 : 0.0) - t0[k]) - t1[k];
-            }
-            lu_factor(n, jac, piv);
-            have_jac = 1;
-        }
-        lu_solve(n, jac, piv, g, step);
-        int nan = 0;
-        update = 0.0;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            const double a = fabs(step[j]);
-            if (a != a) nan = 1;
-            else if (a > update) update = a;
-        }
-        if (nan) update = NAN;
-        if (update <= tol) {
-            converged = 1;
-            iterations = it;
-            break;
-        }
-        if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
-            for (Py_ssize_t j = 0; j < n; j++) df[j] = -step[j];
-            double *s_df = sdf, *sp_df = sdf + n;
-            for (Py_ssize_t i = 0; i < n; i++) {
-                double a = 0.0, b = 0.0;
-                for (Py_ssize_t j = 0; j < n; j++) { a += S[i * n + j] * df[j]; b += Sp[i * n + j] * df[j]; }
-                s_df[i] = a; sp_df[i] = b;
-            }
-            for (Py_ssize_t k = 0; k < size; k++) {
-                double a = 0.0;
-                for (Py_ssize_t j = 0; j < n; j++) a += Yr[k * n + j] * s_df[j] + Yv[k * n + j] * sp_df[j];
-                y1[k] += a;
-            }
-            for (Py_ssize_t j = 0; j < n; j++) f[j] = f[j] + df[j];
-            for (Py_ssize_t j = 0; j < n; j++) df[j] = f[j] - fk[j];
-            affine(n, defl, S, df, r1);
-            affine(n, rate, Sp, df, v1);
-            clamp_state(e, y1);
-            for (Py_ssize_t j = 0; j < n; j++) {
-                const double c = e->c0 + y1[j] - r1[j];
-                gmin[j] = min_nan(gmin[j], c);
-                gmax[j] = max_nan(gmax[j], c);
-            }
-            converged = 1;
-            iterations = it;
-            break;
-        }
-        int finite = 1;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            f[j] = f[j] - step[j];
-            if (!isfinite(f[j])) finite = 0;
-        }
-        if (!finite) break;
-    }
-    if (!converged) iterations = it > max_it ? max_it : it;
-    info->iterations = iterations;
-    info->update = update;
-    info->converged = converged;
-}
-
-/* strong_solve(params, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol,
- *              max_iterations, single_update, out, sens_out)
- *   -> (y1 list, gap_min list, gap_max list, saturated int, iterations, update, fresh, converged)
- *
- * strong_core from Python objects: force (F_k), deflection, rate (n), S, S' (n x n): the
- * RailPrediction; sens: (D_r, D_v, Y_r, Y_v) or None (then computed into sens_out, 2n^2 + 2 size n
- * doubles: D_r, D_v (n x n), Y_r, Y_v (size x n)); out (3n, written): F_{k+1}, r_{k+1}, rdot_{k+1}. */
-static PyObject *strong_solve(PyObject *self, PyObject *args)
-{
-    PyObject *params_o, *y_o, *r0_o, *v0_o, *fk_o, *defl_o, *rate_o, *s_o, *sp_o, *guess_o, *sens_o, *out_o;
-    PyObject *sens_out_o;
-    double dt, tol;
-    Py_ssize_t substeps, max_it;
-    int single_update;
-    if (!PyArg_ParseTuple(args, "OOdOOOOOOOnOOdnpOO", &params_o, &y_o, &dt, &r0_o, &v0_o, &fk_o, &defl_o,
-                          &rate_o, &s_o, &sp_o, &substeps, &guess_o, &sens_o, &tol, &max_it, &single_update,
-                          &out_o, &sens_out_o)) {
-        return NULL;
-    }
-    if (check_substeps(substeps) < 0) return NULL;
-    if (dt == 0.0) {
-        PyErr_SetString(PyExc_ZeroDivisionError, "strong_solve: dt = 0");
-        return NULL;
-    }
-    Py_buffer pv, outv, sensv;
-    int have_outv = 0, have_sensv = 0;
-    Ems e;
-    if (parse_params(params_o, &pv, &e) < 0) return NULL;
-    const Py_ssize_t n = e.n, size = 4 * n + 4, nn = n * n, nsens = 2 * nn + 2 * size * n;
-    const Py_ssize_t count = 2 * size + 9 * n + 2 * nn + nsens + STRONG_SCRATCH(n, size);
-    double stack[STACK_DOUBLES], *heap, *w = scratch(stack, count, &heap);
-    unsigned char flag_stack[512], *flags = 2 * n <= 512 ? flag_stack : calloc((size_t)(2 * n), 1);
-    Py_ssize_t piv_stack[256], *piv = n <= 256 ? piv_stack : malloc((size_t)n * sizeof(Py_ssize_t));
-    PyObject *result = NULL;
-    if (!w || !flags || !piv) {
-        if (w) PyErr_NoMemory();
-        goto done;
-    }
-    {
-        double *y0 = w, *y1 = y0 + size, *r0 = y1 + size, *v0 = r0 + n, *fk = v0 + n, *defl = fk + n;
-        double *rate = defl + n, *f = rate + n, *r1 = f + n, *v1 = r1 + n, *gmin = v1 + n, *gmax = gmin + n;
-        double *S = gmax + n, *Sp = S + nn, *sens = Sp + nn, *core = sens + nsens;
-        if (get_doubles(y_o, size, y0, "y") < 0 || get_doubles(r0_o, n, r0, "r0") < 0
-            || get_doubles(v0_o, n, v0, "v0") < 0 || get_doubles(fk_o, n, fk, "force") < 0
-            || get_doubles(defl_o, n, defl, "deflection") < 0 || get_doubles(rate_o, n, rate, "rate") < 0
-            || get_doubles(s_o, nn, S, "sensitivity") < 0 || get_doubles(sp_o, nn, Sp, "rate_sensitivity") < 0
-            || get_doubles(guess_o, n, f, "guess") < 0) {
-            goto done;
-        }
-        if (get_out(out_o, &outv, 3 * n, "out") < 0) goto done;
-        have_outv = 1;
-        int have_sens = sens_o != Py_None;
-        if (have_sens) {
-            if (!PyTuple_Check(sens_o) || PyTuple_GET_SIZE(sens_o) != 4) {
-                PyErr_SetString(PyExc_ValueError, "sens: expected (D_r, D_v, Y_r, Y_v) or None");
-                goto done;
-            }
-            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), nn, sens, "D_r") < 0
-                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), nn, sens + nn, "D_v") < 0
-                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * n, sens + 2 * nn, "Y_r") < 0
-                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * n, sens + 2 * nn + size * n,
-                                                     "Y_v") < 0))) {
-                goto done;
-            }
-        } else {
-            if (get_out(sens_out_o, &sensv, nsens, "sens_out") < 0) goto done;
-            have_sensv = 1;
-        }
-        StrongInfo info;
-        strong_core(&e, y0, dt, r0, v0, fk, defl, rate, S, Sp, substeps, f, sens, &have_sens, tol, max_it,
-                    single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
-        if (info.fresh) memcpy(sensv.buf, sens, (size_t)nsens * sizeof(double));
-        double *o = outv.buf;
-        memcpy(o, f, (size_t)n * sizeof(double));
-        memcpy(o + n, r1, (size_t)n * sizeof(double));
-        memcpy(o + 2 * n, v1, (size_t)n * sizeof(double));
-        PyObject *head = result_tuple(y1, size, gmin, gmax, flags, n);
-        if (head) {
-            result = Py_BuildValue("(OOOOndOO)", PyTuple_GET_ITEM(head, 0), PyTuple_GET_ITEM(head, 1),
-                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), info.iterations,
-                                   info.update, info.fresh ? Py_True : Py_False,
-                                   info.converged ? Py_True : Py_False);
-            Py_DECREF(head);
-        }
-    }
-done:
-    if (have_outv) PyBuffer_Release(&outv);
-    if (have_sensv) PyBuffer_Release(&sensv);
-    if (flags && flags != flag_stack) free(flags);
-    if (piv && piv != piv_stack) free(piv);
-    free(heap);
-    PyBuffer_Release(&pv);
-    return result;
-}
-
 /* ------------------------------------------------------------------ the strong step of a train
  *
  * A train (maglev_guideway.vehicle.train.TrainDynamics) of `cars` identical cars of n magnets, the
@@ -972,6 +735,275 @@ static void train_force_core(const Ems *e, Py_ssize_t cars, const double *y, con
     }
 }
 
+/* The outcome of strong_core. */
+typedef struct {
+    Py_ssize_t iterations;  /* residual evaluations (integrations of the step) */
+    double update;          /* N, size of the last Newton update (max over magnets; NaN if not finite) */
+    int fresh;              /* the sensitivities were computed in this call */
+    int converged;
+} StrongInfo;
+
+/* Doubles of scratch strong_core needs for `cars` cars of n magnets (flags: 2N bytes; piv: N). */
+#define STRONG_SCRATCH(n, cars) \
+    ((4 * (n) + 4) * (cars) + 13 * (n) * (cars) + (n) * (cars) * (n) * (cars) + (4 * (n) + 4) \
+     + RAMP_SCRATCH(n, 4 * (n) + 4))
+
+/* strong.solve_strong_step (the Newton iteration on the end force, module docstring of
+ * maglev_guideway.vehicle.strong) on C arrays, for strong_solve, train_strong_solve and the
+ * monolithic run's loop (maglev_guideway/studies/_coupled_kernels.c), for `cars` cars of the car
+ * `e` packs (one car: cars = 1, its state in EmsDynamics' layout, which the train's layout then is):
+ *
+ *   N = cars n magnets; y0 (size = 4N + 4 cars): y_k; r0, v0 (N): the rail at t_k; fk, defl, rate
+ *   (N), S, Sp (N x N): the RailPrediction; f (N): in the start guess, out F_{k+1}; sens (2N^2 + 2
+ *   size N): D_r, D_v (N x N), Y_r, Y_v (size x N), read when *have_sens (Y_r, Y_v only with
+ *   single_update), else computed at the first iterate by forward differences, car by car (block
+ *   diagonal: "the strong step of a train" above; then *have_sens = info->fresh = 1); out y1 (size),
+ *   r1, v1, gmin, gmax (N), flags (N, of 2N bytes: the upper half is scratch). tol: N, absolute
+ *   bound of the Newton update. Each residual is solve_strong_step's: the affine rail, every car's
+ *   ramp integration, the rail forces; the sensitivities are rail_end_sensitivities' (the base
+ *   integration is the residual's own, the same doubles); J = I - D_r S - D_v S' skips the zero
+ *   entries of D_r, D_v (their terms are +-0.0: the sums are unchanged). info->converged = 0: the
+ *   caller raises (y1, r1, v1, f then hold the last iterate). */
+static void strong_core(const Ems *e, Py_ssize_t cars, const double *y0, double dt, const double *r0,
+                        const double *v0, const double *fk, const double *defl, const double *rate, const double *S,
+                        const double *Sp, Py_ssize_t substeps, double *f, double *sens, int *have_sens, double tol,
+                        Py_ssize_t max_it, int single_update, double *y1, double *r1, double *v1, double *gmin,
+                        double *gmax, unsigned char *flags, double *w, Py_ssize_t *piv, StrongInfo *info)
+{
+    const Py_ssize_t n = e->n, size_c = 4 * n + 4, N = cars * n, size = 4 * N + 4 * cars, NN = N * N;
+    const Py_ssize_t nsens = 2 * NN + 2 * size * N;
+    double *yp = w, *df = yp + size, *g = df + N, *step = g + N, *rp = step + N, *vp = rp + N, *fp = vp + N;
+    double *pmin = fp + N, *pmax = pmin + N, *fr = pmax + N, *sdf = fr + N, *jac = sdf + 2 * N;
+    double *car = jac + NN, *ramp = car + size_c;          /* size + 13 N + N^2 + size_c, then RAMP_SCRATCH */
+    double *Dr = sens, *Dv = Dr + NN, *Yr = Dv + NN, *Yv = Yr + size * N;
+    unsigned char *pflags = flags + N;
+    Ems et = *e;                                           /* clamp_state over the train's blocks */
+    et.n = N;
+    double update = INFINITY;
+    int converged = 0, have_jac = 0;
+    info->fresh = 0;
+    memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
+    memcpy(r1, defl, (size_t)N * sizeof(double));
+    memcpy(v1, rate, (size_t)N * sizeof(double));
+    memset(gmin, 0, (size_t)N * sizeof(double));
+    memset(gmax, 0, (size_t)N * sizeof(double));
+    memset(flags, 0, (size_t)N);
+    Py_ssize_t it = 0, iterations = 0;
+    for (it = 1; it <= max_it; it++) {
+        /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
+        for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
+        affine(N, defl, S, df, r1);
+        affine(N, rate, Sp, df, v1);
+        memcpy(y1, y0, (size_t)size * sizeof(double));
+        train_ramp_core(e, cars, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, car, ramp);
+        train_force_core(e, cars, y1, r1, v1, fr, car);
+        for (Py_ssize_t j = 0; j < N; j++) g[j] = f[j] - fr[j];
+        if (!have_jac) {
+            if (!*have_sens) {                           /* rail_end_sensitivities at (r1, v1), car by car */
+                memset(Dr, 0, (size_t)nsens * sizeof(double));    /* D_r, D_v, Y_r, Y_v: contiguous */
+                memcpy(rp, r1, (size_t)N * sizeof(double));
+                memcpy(vp, v1, (size_t)N * sizeof(double));
+                for (Py_ssize_t k = 0; k < cars; k++) {
+                    const Py_ssize_t o = k * n;
+                    for (Py_ssize_t jj = 0; jj < n; jj++) {
+                        const Py_ssize_t j = o + jj;
+                        for (int kind = 0; kind < 2; kind++) {
+                            const double h = kind ? 1e-5 : 1e-7;
+                            double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
+                            if (kind) vp[j] += h; else rp[j] += h;
+                            train_gather(n, cars, k, y0, yp);
+                            ramp_core(e, yp, dt, r0 + o, v0 + o, rp + o, vp + o, substeps, pmin, pmax, pflags, ramp);
+                            rail_force_core(e, yp, rp + o, vp + o, fp);
+                            rp[j] = r1[j];
+                            vp[j] = v1[j];
+                            for (Py_ssize_t i = 0; i < n; i++) D[(o + i) * N + j] = (fp[i] - fr[o + i]) / h;
+                            for (Py_ssize_t s = 0; s < size_c; s++) {
+                                const Py_ssize_t t = train_index(n, cars, k, s);
+                                Y[t * N + j] = (yp[s] - y1[t]) / h;
+                            }
+                        }
+                    }
+                }
+                *have_sens = info->fresh = 1;
+            }
+            /* J = (I - D_r S) - D_v S' (restrict: the scratch rows alias nothing, so the k loops vectorise) */
+            for (Py_ssize_t i = 0; i < N; i++) {
+                double *restrict row = jac + i * N, *restrict t0 = sdf, *restrict t1 = sdf + N;
+                const double *restrict s0 = S, *restrict s1 = Sp;
+                for (Py_ssize_t k = 0; k < N; k++) { t0[k] = 0.0; t1[k] = 0.0; }
+                for (Py_ssize_t j = 0; j < N; j++) {
+                    const double a = Dr[i * N + j], b = Dv[i * N + j];
+                    if (a == 0.0 && b == 0.0) continue;
+                    for (Py_ssize_t k = 0; k < N; k++) { t0[k] += a * s0[j * N + k]; t1[k] += b * s1[j * N + k]; }
+                }
+                for (Py_ssize_t k = 0; k < N; k++) row[k] = ((i == k ? 1.0 : 0.0) - t0[k]) - t1[k];
+            }
+            lu_factor(N, jac, piv);
+            have_jac = 1;
+        }
+        lu_solve(N, jac, piv, g, step);
+        int nan = 0;
+        update = 0.0;
+        for (Py_ssize_t j = 0; j < N; j++) {
+            const double a = fabs(step[j]);
+            if (a != a) nan = 1;
+            else if (a > update) update = a;
+        }
+        if (nan) update = NAN;
+        if (update <= tol) {
+            converged = 1;
+            iterations = it;
+            break;
+        }
+        if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
+            for (Py_ssize_t j = 0; j < N; j++) df[j] = -step[j];
+            double *s_df = sdf, *sp_df = sdf + N;
+            for (Py_ssize_t i = 0; i < N; i++) {
+                double a = 0.0, b = 0.0;
+                for (Py_ssize_t j = 0; j < N; j++) { a += S[i * N + j] * df[j]; b += Sp[i * N + j] * df[j]; }
+                s_df[i] = a; sp_df[i] = b;
+            }
+            for (Py_ssize_t k = 0; k < size; k++) {
+                double a = 0.0;
+                for (Py_ssize_t j = 0; j < N; j++) a += Yr[k * N + j] * s_df[j] + Yv[k * N + j] * sp_df[j];
+                y1[k] += a;
+            }
+            for (Py_ssize_t j = 0; j < N; j++) f[j] = f[j] + df[j];
+            for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
+            affine(N, defl, S, df, r1);
+            affine(N, rate, Sp, df, v1);
+            clamp_state(&et, y1);
+            for (Py_ssize_t j = 0; j < N; j++) {
+                const double c = e->c0 + y1[j] - r1[j];
+                gmin[j] = min_nan(gmin[j], c);
+                gmax[j] = max_nan(gmax[j], c);
+            }
+            converged = 1;
+            iterations = it;
+            break;
+        }
+        int finite = 1;
+        for (Py_ssize_t j = 0; j < N; j++) {
+            f[j] = f[j] - step[j];
+            if (!isfinite(f[j])) finite = 0;
+        }
+        if (!finite) break;
+    }
+    if (!converged) iterations = it > max_it ? max_it : it;
+    info->iterations = iterations;
+    info->update = update;
+    info->converged = converged;
+}
+
+/* strong_solve and train_strong_solve: strong_core from Python objects (their comments). */
+static PyObject *strong_call(PyObject *args, int train)
+{
+    PyObject *params_o, *y_o, *r0_o, *v0_o, *fk_o, *defl_o, *rate_o, *s_o, *sp_o, *guess_o, *sens_o, *out_o;
+    PyObject *sens_out_o;
+    double dt, tol;
+    Py_ssize_t cars = 1, substeps, max_it;
+    int single_update;
+    const char *name = train ? "train_strong_solve" : "strong_solve";
+    if (train ? !PyArg_ParseTuple(args, "OnOdOOOOOOOnOOdnpOO", &params_o, &cars, &y_o, &dt, &r0_o, &v0_o, &fk_o,
+                                  &defl_o, &rate_o, &s_o, &sp_o, &substeps, &guess_o, &sens_o, &tol, &max_it,
+                                  &single_update, &out_o, &sens_out_o)
+              : !PyArg_ParseTuple(args, "OOdOOOOOOOnOOdnpOO", &params_o, &y_o, &dt, &r0_o, &v0_o, &fk_o, &defl_o,
+                                  &rate_o, &s_o, &sp_o, &substeps, &guess_o, &sens_o, &tol, &max_it, &single_update,
+                                  &out_o, &sens_out_o)) {
+        return NULL;
+    }
+    if (cars < 1) {
+        PyErr_Format(PyExc_ValueError, "cars = %zd; expected >= 1", cars);
+        return NULL;
+    }
+    if (check_substeps(substeps) < 0) return NULL;
+    if (dt == 0.0) {
+        PyErr_Format(PyExc_ZeroDivisionError, "%s: dt = 0", name);
+        return NULL;
+    }
+    Py_buffer pv, outv, sensv;
+    int have_outv = 0, have_sensv = 0;
+    Ems e;
+    if (parse_params(params_o, &pv, &e) < 0) return NULL;
+    const Py_ssize_t n = e.n, N = cars * n, size = 4 * N + 4 * cars, NN = N * N, nsens = 2 * NN + 2 * size * N;
+    const Py_ssize_t count = 2 * size + 9 * N + 2 * NN + nsens + STRONG_SCRATCH(n, cars);
+    double stack[STACK_DOUBLES], *heap, *w = scratch(stack, count, &heap);
+    unsigned char flag_stack[512], *flags = 2 * N <= 512 ? flag_stack : calloc((size_t)(2 * N), 1);
+    Py_ssize_t piv_stack[256], *piv = N <= 256 ? piv_stack : malloc((size_t)N * sizeof(Py_ssize_t));
+    PyObject *result = NULL;
+    if (!w || !flags || !piv) {
+        if (w) PyErr_NoMemory();
+        goto done;
+    }
+    {
+        double *y0 = w, *y1 = y0 + size, *r0 = y1 + size, *v0 = r0 + N, *fk = v0 + N, *defl = fk + N;
+        double *rate = defl + N, *f = rate + N, *r1 = f + N, *v1 = r1 + N, *gmin = v1 + N, *gmax = gmin + N;
+        double *S = gmax + N, *Sp = S + NN, *sens = Sp + NN, *core = sens + nsens;
+        if (get_doubles(y_o, size, y0, "y") < 0 || get_doubles(r0_o, N, r0, "r0") < 0
+            || get_doubles(v0_o, N, v0, "v0") < 0 || get_doubles(fk_o, N, fk, "force") < 0
+            || get_doubles(defl_o, N, defl, "deflection") < 0 || get_doubles(rate_o, N, rate, "rate") < 0
+            || get_doubles(s_o, NN, S, "sensitivity") < 0 || get_doubles(sp_o, NN, Sp, "rate_sensitivity") < 0
+            || get_doubles(guess_o, N, f, "guess") < 0) {
+            goto done;
+        }
+        if (get_out(out_o, &outv, 3 * N, "out") < 0) goto done;
+        have_outv = 1;
+        int have_sens = sens_o != Py_None;
+        if (have_sens) {
+            if (!PyTuple_Check(sens_o) || PyTuple_GET_SIZE(sens_o) != 4) {
+                PyErr_SetString(PyExc_ValueError, "sens: expected (D_r, D_v, Y_r, Y_v) or None");
+                goto done;
+            }
+            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), NN, sens, "D_r") < 0
+                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), NN, sens + NN, "D_v") < 0
+                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * N, sens + 2 * NN, "Y_r") < 0
+                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * N, sens + 2 * NN + size * N,
+                                                     "Y_v") < 0))) {
+                goto done;
+            }
+        } else {
+            if (get_out(sens_out_o, &sensv, nsens, "sens_out") < 0) goto done;
+            have_sensv = 1;
+        }
+        StrongInfo info;
+        strong_core(&e, cars, y0, dt, r0, v0, fk, defl, rate, S, Sp, substeps, f, sens, &have_sens, tol, max_it,
+                    single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
+        if (info.fresh) memcpy(sensv.buf, sens, (size_t)nsens * sizeof(double));
+        double *o = outv.buf;
+        memcpy(o, f, (size_t)N * sizeof(double));
+        memcpy(o + N, r1, (size_t)N * sizeof(double));
+        memcpy(o + 2 * N, v1, (size_t)N * sizeof(double));
+        PyObject *head = result_tuple(y1, size, gmin, gmax, flags, N);
+        if (head) {
+            result = Py_BuildValue("(OOOOndOO)", PyTuple_GET_ITEM(head, 0), PyTuple_GET_ITEM(head, 1),
+                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), info.iterations,
+                                   info.update, info.fresh ? Py_True : Py_False,
+                                   info.converged ? Py_True : Py_False);
+            Py_DECREF(head);
+        }
+    }
+done:
+    if (have_outv) PyBuffer_Release(&outv);
+    if (have_sensv) PyBuffer_Release(&sensv);
+    if (flags && flags != flag_stack) free(flags);
+    if (piv && piv != piv_stack) free(piv);
+    free(heap);
+    PyBuffer_Release(&pv);
+    return result;
+}
+
+/* strong_solve(params, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol,
+ *              max_iterations, single_update, out, sens_out)
+ *   -> (y1 list, gap_min list, gap_max list, saturated int, iterations, update, fresh, converged)
+ *
+ * strong_core of one car from Python objects: force (F_k), deflection, rate (n), S, S' (n x n): the
+ * RailPrediction; sens: (D_r, D_v, Y_r, Y_v) or None (then computed into sens_out, 2n^2 + 2 size n
+ * doubles: D_r, D_v (n x n), Y_r, Y_v (size x n)); out (3n, written): F_{k+1}, r_{k+1}, rdot_{k+1}. */
+static PyObject *strong_solve(PyObject *self, PyObject *args)
+{
+    return strong_call(args, 0);
+}
+
 /* strong.solve_strong_step for a TrainDynamics, in one call:
  *
  *   train_strong_solve(params, cars, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess,
@@ -987,206 +1019,7 @@ static void train_force_core(const Ems *e, Py_ssize_t cars, const double *y, con
  * sums are unchanged) and its LU solve. */
 static PyObject *train_strong_solve(PyObject *self, PyObject *args)
 {
-    PyObject *params_o, *y_o, *r0_o, *v0_o, *fk_o, *defl_o, *rate_o, *s_o, *sp_o, *guess_o, *sens_o, *out_o;
-    PyObject *sens_out_o;
-    double dt, tol;
-    Py_ssize_t cars, substeps, max_it;
-    int single_update;
-    if (!PyArg_ParseTuple(args, "OnOdOOOOOOOnOOdnpOO", &params_o, &cars, &y_o, &dt, &r0_o, &v0_o, &fk_o, &defl_o,
-                          &rate_o, &s_o, &sp_o, &substeps, &guess_o, &sens_o, &tol, &max_it, &single_update,
-                          &out_o, &sens_out_o)) {
-        return NULL;
-    }
-    if (cars < 1) {
-        PyErr_Format(PyExc_ValueError, "cars = %zd; expected >= 1", cars);
-        return NULL;
-    }
-    if (check_substeps(substeps) < 0) return NULL;
-    if (dt == 0.0) {
-        PyErr_SetString(PyExc_ZeroDivisionError, "train_strong_solve: dt = 0");
-        return NULL;
-    }
-    Py_buffer pv, outv, sensv;
-    int have_outv = 0, have_sensv = 0;
-    Ems e;
-    if (parse_params(params_o, &pv, &e) < 0) return NULL;
-    const Py_ssize_t n = e.n, size_c = 4 * n + 4;
-    const Py_ssize_t N = cars * n, size = 4 * N + 4 * cars, NN = N * N, nsens = 2 * NN + 2 * size * N;
-    const Py_ssize_t count = 3 * size + 21 * N + 5 * NN + 2 * size * N + size_c + RAMP_SCRATCH(n, size_c);
-    Ems et = e;                                              /* clamp_state over the train's blocks */
-    et.n = N;
-    double stack[STACK_DOUBLES], *heap, *w = scratch(stack, count, &heap);
-    unsigned char flag_stack[512], *flags = 2 * N <= 512 ? flag_stack : calloc((size_t)(2 * N), 1);
-    Py_ssize_t piv_stack[256], *piv = N <= 256 ? piv_stack : malloc((size_t)N * sizeof(Py_ssize_t));
-    PyObject *result = NULL;
-    if (!w || !flags || !piv) {
-        if (w) PyErr_NoMemory();
-        goto done;
-    }
-    {
-        double *y0 = w, *y1 = y0 + size, *yp = y1 + size;
-        double *r0 = yp + size, *v0 = r0 + N, *fk = v0 + N, *defl = fk + N, *rate = defl + N, *f = rate + N;
-        double *df = f + N, *r1 = df + N, *v1 = r1 + N, *gmin = v1 + N, *gmax = gmin + N, *fr = gmax + N;
-        double *g = fr + N, *step = g + N, *rp = step + N, *vp = rp + N, *fp = vp + N, *pmin = fp + N;
-        double *pmax = pmin + N, *sdf = pmax + N;
-        double *S = sdf + 2 * N, *Sp = S + NN, *jac = Sp + NN, *Dr = jac + NN, *Dv = Dr + NN;
-        double *Yr = Dv + NN, *Yv = Yr + size * N, *car = Yv + size * N, *ramp = car + size_c;
-        unsigned char *pflags = flags + N;
-        if (get_doubles(y_o, size, y0, "y") < 0 || get_doubles(r0_o, N, r0, "r0") < 0
-            || get_doubles(v0_o, N, v0, "v0") < 0 || get_doubles(fk_o, N, fk, "force") < 0
-            || get_doubles(defl_o, N, defl, "deflection") < 0 || get_doubles(rate_o, N, rate, "rate") < 0
-            || get_doubles(s_o, NN, S, "sensitivity") < 0 || get_doubles(sp_o, NN, Sp, "rate_sensitivity") < 0
-            || get_doubles(guess_o, N, f, "guess") < 0) {
-            goto done;
-        }
-        if (get_out(out_o, &outv, 3 * N, "out") < 0) goto done;
-        have_outv = 1;
-        int have_sens = sens_o != Py_None, fresh = 0;
-        if (have_sens) {
-            if (!PyTuple_Check(sens_o) || PyTuple_GET_SIZE(sens_o) != 4) {
-                PyErr_SetString(PyExc_ValueError, "sens: expected (D_r, D_v, Y_r, Y_v) or None");
-                goto done;
-            }
-            if (get_doubles(PyTuple_GET_ITEM(sens_o, 0), NN, Dr, "D_r") < 0
-                || get_doubles(PyTuple_GET_ITEM(sens_o, 1), NN, Dv, "D_v") < 0
-                || (single_update && (get_doubles(PyTuple_GET_ITEM(sens_o, 2), size * N, Yr, "Y_r") < 0
-                                      || get_doubles(PyTuple_GET_ITEM(sens_o, 3), size * N, Yv, "Y_v") < 0))) {
-                goto done;
-            }
-        } else {
-            if (get_out(sens_out_o, &sensv, nsens, "sens_out") < 0) goto done;
-            have_sensv = 1;
-        }
-        double update = INFINITY;
-        int converged = 0, have_jac = 0;
-        memcpy(y1, y0, (size_t)size * sizeof(double));       /* (what max_iterations < 1 reports) */
-        memcpy(r1, defl, (size_t)N * sizeof(double));
-        memcpy(v1, rate, (size_t)N * sizeof(double));
-        memset(gmin, 0, (size_t)(2 * N) * sizeof(double));
-        memset(flags, 0, (size_t)N);
-        Py_ssize_t it = 0, iterations = 0;
-        for (it = 1; it <= max_it; it++) {
-            /* G(F) = F - F_rail(y_{k+1}(F), r_{k+1}(F), rdot_{k+1}(F)) */
-            for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
-            affine(N, defl, S, df, r1);
-            affine(N, rate, Sp, df, v1);
-            memcpy(y1, y0, (size_t)size * sizeof(double));
-            train_ramp_core(&e, cars, y1, dt, r0, v0, r1, v1, substeps, gmin, gmax, flags, car, ramp);
-            train_force_core(&e, cars, y1, r1, v1, fr, car);
-            for (Py_ssize_t j = 0; j < N; j++) g[j] = f[j] - fr[j];
-            if (!have_jac) {
-                if (!have_sens) {                            /* rail_end_sensitivities at (r1, v1), car by car */
-                    memset(Dr, 0, (size_t)nsens * sizeof(double));    /* D_r, D_v, Y_r, Y_v: contiguous */
-                    memcpy(rp, r1, (size_t)N * sizeof(double));
-                    memcpy(vp, v1, (size_t)N * sizeof(double));
-                    for (Py_ssize_t k = 0; k < cars; k++) {
-                        const Py_ssize_t o = k * n;
-                        for (Py_ssize_t jj = 0; jj < n; jj++) {
-                            const Py_ssize_t j = o + jj;
-                            for (int kind = 0; kind < 2; kind++) {
-                                const double h = kind ? 1e-5 : 1e-7;
-                                double *D = kind ? Dv : Dr, *Y = kind ? Yv : Yr;
-                                if (kind) vp[j] += h; else rp[j] += h;
-                                train_gather(n, cars, k, y0, yp);
-                                ramp_core(&e, yp, dt, r0 + o, v0 + o, rp + o, vp + o, substeps, pmin, pmax, pflags,
-                                          ramp);
-                                rail_force_core(&e, yp, rp + o, vp + o, fp);
-                                rp[j] = r1[j];
-                                vp[j] = v1[j];
-                                for (Py_ssize_t i = 0; i < n; i++) D[(o + i) * N + j] = (fp[i] - fr[o + i]) / h;
-                                for (Py_ssize_t s = 0; s < size_c; s++) {
-                                    const Py_ssize_t t = train_index(n, cars, k, s);
-                                    Y[t * N + j] = (yp[s] - y1[t]) / h;
-                                }
-                            }
-                        }
-                    }
-                    memcpy(sensv.buf, Dr, (size_t)nsens * sizeof(double));
-                    have_sens = fresh = 1;
-                }
-                /* J = (I - D_r S) - D_v S' */
-                for (Py_ssize_t i = 0; i < N; i++) {
-                    double *row = jac + i * N, *tmp = sdf;           /* two rows of scratch */
-                    for (Py_ssize_t k = 0; k < N; k++) { tmp[k] = 0.0; tmp[N + k] = 0.0; }
-                    for (Py_ssize_t j = 0; j < N; j++) {
-                        const double a = Dr[i * N + j], b = Dv[i * N + j];
-                        if (a == 0.0 && b == 0.0) continue;
-                        for (Py_ssize_t k = 0; k < N; k++) { tmp[k] += a * S[j * N + k]; tmp[N + k] += b * Sp[j * N + k]; }
-                    }
-                    for (Py_ssize_t k = 0; k < N; k++) row[k] = ((i == k ? 1.0 : 0.0) - tmp[k]) - tmp[N + k];
-                }
-                lu_factor(N, jac, piv);
-                have_jac = 1;
-            }
-            lu_solve(N, jac, piv, g, step);
-            int nan = 0;
-            update = 0.0;
-            for (Py_ssize_t j = 0; j < N; j++) {
-                const double a = fabs(step[j]);
-                if (a != a) nan = 1;
-                else if (a > update) update = a;
-            }
-            if (nan) update = NAN;
-            if (update <= tol) {
-                converged = 1;
-                iterations = it;
-                break;
-            }
-            if (single_update) {                             /* F += dF, y += (Y_r S + Y_v S') dF */
-                for (Py_ssize_t j = 0; j < N; j++) df[j] = -step[j];
-                double *s_df = sdf, *sp_df = sdf + N;
-                for (Py_ssize_t i = 0; i < N; i++) {
-                    double a = 0.0, b = 0.0;
-                    for (Py_ssize_t j = 0; j < N; j++) { a += S[i * N + j] * df[j]; b += Sp[i * N + j] * df[j]; }
-                    s_df[i] = a; sp_df[i] = b;
-                }
-                for (Py_ssize_t k = 0; k < size; k++) {
-                    double a = 0.0;
-                    for (Py_ssize_t j = 0; j < N; j++) a += Yr[k * N + j] * s_df[j] + Yv[k * N + j] * sp_df[j];
-                    y1[k] += a;
-                }
-                for (Py_ssize_t j = 0; j < N; j++) f[j] = f[j] + df[j];
-                for (Py_ssize_t j = 0; j < N; j++) df[j] = f[j] - fk[j];
-                affine(N, defl, S, df, r1);
-                affine(N, rate, Sp, df, v1);
-                clamp_state(&et, y1);
-                for (Py_ssize_t j = 0; j < N; j++) {
-                    const double c = e.c0 + y1[j] - r1[j];
-                    gmin[j] = min_nan(gmin[j], c);
-                    gmax[j] = max_nan(gmax[j], c);
-                }
-                converged = 1;
-                iterations = it;
-                break;
-            }
-            int finite = 1;
-            for (Py_ssize_t j = 0; j < N; j++) {
-                f[j] = f[j] - step[j];
-                if (!isfinite(f[j])) finite = 0;
-            }
-            if (!finite) break;
-        }
-        if (!converged) iterations = it > max_it ? max_it : it;
-        double *o = outv.buf;
-        memcpy(o, f, (size_t)N * sizeof(double));
-        memcpy(o + N, r1, (size_t)N * sizeof(double));
-        memcpy(o + 2 * N, v1, (size_t)N * sizeof(double));
-        PyObject *head = result_tuple(y1, size, gmin, gmax, flags, N);
-        if (head) {
-            result = Py_BuildValue("(OOOOndOO)", PyTuple_GET_ITEM(head, 0), PyTuple_GET_ITEM(head, 1),
-                                   PyTuple_GET_ITEM(head, 2), PyTuple_GET_ITEM(head, 3), iterations, update,
-                                   fresh ? Py_True : Py_False, converged ? Py_True : Py_False);
-            Py_DECREF(head);
-        }
-    }
-done:
-    if (have_outv) PyBuffer_Release(&outv);
-    if (have_sensv) PyBuffer_Release(&sensv);
-    if (flags && flags != flag_stack) free(flags);
-    if (piv && piv != piv_stack) free(piv);
-    free(heap);
-    PyBuffer_Release(&pv);
-    return result;
+    return strong_call(args, 1);
 }
 
 #ifndef MAGLEV_KERNEL_CORES_ONLY
