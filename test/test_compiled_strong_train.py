@@ -28,6 +28,7 @@ from maglev_guideway.vehicle.strong import _sensitivities, rail_end_sensitivitie
 from maglev_guideway.vehicle.train import TrainDynamics
 
 from test_compiled_strong_vehicle import assert_same
+from vehicleutil import predictions_along
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 TRAIN = load_vehicle_params(CONFIG / "vehicle_ems_train.yaml")
@@ -60,13 +61,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 def predictions() -> list[RailPrediction]:
     """Rail predictions of the five jointed spans under the shipped three-car train at four times
     of a run (cars on one span, straddling joints: S couples the cars on a span)."""
-    run = CoupledRun(load_config(None, ["spans=5"]), VehicleModel(TRAIN))
-    out = []
-    for k in range(1300):
-        run.step()
-        if k in (300, 700, 1000, 1299):
-            out.append(run.interface.predict(run.positions(), run.speeds, run.force))
-    return out
+    return predictions_along(CoupledRun(load_config(None, ["spans=5"]), VehicleModel(TRAIN)), (300, 700, 1000, 1299))
 
 
 def cases(dyn: TrainDynamics, predictions: list[RailPrediction], rng: np.random.Generator, count: int

@@ -30,7 +30,7 @@ from maglev_guideway.vehicle import VehicleModel, ems_kernels, load_vehicle_para
 from maglev_guideway.vehicle.ems import EmsDynamics
 from maglev_guideway.vehicle.strong import StrongStepResult, solve_strong_step
 
-from vehicleutil import ems_params
+from vehicleutil import ems_params, predictions_along
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 DT = 1e-3
@@ -59,12 +59,7 @@ def predictions() -> list[RailPrediction]:
     """Rail predictions of the shipped guideway under the shipped car at four times of a run
     (on the span, the rail deflected and moving)."""
     run = CoupledRun(load_config(None, []), VehicleModel(load_vehicle_params(CONFIG / "vehicle_ems.yaml")))
-    out = []
-    for k in range(900):
-        run.step()
-        if k in (120, 400, 650, 899):
-            out.append(run.interface.predict(run.positions(), run.speeds, run.force))
-    return out
+    return predictions_along(run, (120, 400, 650, 899))
 
 
 def cases(dyn: EmsDynamics, predictions: list[RailPrediction], rng: np.random.Generator, count: int
