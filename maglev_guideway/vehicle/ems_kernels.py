@@ -8,9 +8,10 @@ step), :meth:`~.EmsDynamics.rail_force_list` and :meth:`~.EmsDynamics.outputs` (
 vehicle node every step); and of the whole strong coupling step,
 :func:`~maglev_guideway.vehicle.strong.solve_strong_step` (``strong_solve``: the Newton iteration
 with its ~2 ramp integrations per step and the 2n more of each rebuild of the sensitivities, in
-one call; its core ``strong_core`` on C arrays also serves the monolithic run's compiled loop,
-:mod:`maglev_guideway.studies.compiled_run`). The Python loops stay the reference: the C code does the same floating-point
-operations in the same order (no FMA contraction, ``-ffp-contract=off``), so the integrations and
+one call; ``train_strong_solve`` the same for a train of C cars; their one core ``strong_core`` on
+C arrays also serves the monolithic run's compiled loop, :mod:`maglev_guideway.studies.compiled_run`).
+The Python loops stay the reference: the C code does the same floating-point operations in the
+same order (no FMA contraction, ``-ffp-contract=off``), so the integrations and
 outputs give the same doubles; the Newton solve's small matrix products and its LU solve differ
 from numpy's by rounding. The tests compare them.
 Why C: one integration of the shipped car (10 magnets, 2 substeps, 8 right-hand sides) costs
