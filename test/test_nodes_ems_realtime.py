@@ -51,9 +51,13 @@ def test_strong_lockstep_ems_cosim_at_1ms_equals_the_monolithic_run(tmp_path):
     car = from_joint_state(topic.names, topic.position, topic.velocity, topic.effort)["car1"]
     ref = run.body[0]
     # one message per answer: t = 0, then the end of every strong step (the first step, explicit, is
-    # answered at its start: t = dt has none)
+    # answered at its start: t = dt has none). The vehicle publishes body_motion only once its
+    # publisher has matched a subscriber, and the match of the guideway's recording subscription
+    # can come a moment after the vehicle's first answer (discovery runs per endpoint: one CI run in
+    # three here): then the answer at t = 0 is not recorded. Every later answer must be.
     k = np.rint(topic.t / 1e-3).astype(int)
-    assert np.array_equal(k, np.concatenate([[0], np.arange(2, mono["steps"] + 1)]))
+    every = np.concatenate([[0], np.arange(2, mono["steps"] + 1)])
+    assert np.array_equal(k, every) or np.array_equal(k, every[1:]), k[:5]
     scale = np.max(np.abs(ref.floor_acceleration))
     assert np.max(np.abs(car.floor_acceleration - ref.floor_acceleration[k])) <= 1e-9 * scale
     analysed = subprocess.run([sys.executable, "-m", "maglev_guideway.cli.main", "analyze", str(bag), "--json",
