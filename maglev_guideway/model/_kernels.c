@@ -844,8 +844,23 @@ done:
     return result;
 }
 
+/* out (2 x nf) = [U_k f_start; U_{k+1} f_end] from interface_predict's cache u (2 nf x n), each
+ * element summed over the magnets in ascending order. */
+static void features_core(const double *u, const double *fs, const double *fe, Py_ssize_t n, Py_ssize_t nf,
+                          double *out)
+{
+    for (Py_ssize_t j = 0; j < 2 * nf; j++) out[j] = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double a = fs[i], b = fe[i];
+        for (Py_ssize_t j = 0; j < nf; j++) {
+            out[j] += u[j * n + i] * a;
+            out[nf + j] += u[(nf + j) * n + i] * b;
+        }
+    }
+}
+
 /* interface_features(cache, f_start, f_end, out): out (2 x nf) = [U_k f_start; U_{k+1} f_end] of
- * interface_predict's cache: the load features of the strong step's two ends. */
+ * interface_predict's cache: the load features of the strong step's two ends (features_core). */
 static PyObject *interface_features(PyObject *self, PyObject *args)
 {
     PyObject *objs[4];
@@ -860,18 +875,7 @@ static PyObject *interface_features(PyObject *self, PyObject *args)
         PyErr_SetString(PyExc_ValueError, "interface_features: cache (2 nf n), f_start, f_end (n), out (2 nf)");
         goto done;
     }
-    {
-        const double *u = v[0].buf, *fs = v[1].buf, *fe = v[2].buf;
-        double *out = v[3].buf;
-        for (Py_ssize_t j = 0; j < 2 * nf; j++) out[j] = 0.0;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            const double a = fs[i], b = fe[i];
-            for (Py_ssize_t j = 0; j < nf; j++) {
-                out[j] += u[j * n + i] * a;
-                out[nf + j] += u[(nf + j) * n + i] * b;
-            }
-        }
-    }
+    features_core(v[0].buf, v[1].buf, v[2].buf, n, nf, v[3].buf);
     result = Py_None;
     Py_INCREF(result);
 done:

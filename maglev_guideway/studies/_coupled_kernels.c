@@ -191,14 +191,7 @@ static void step_loop(Loop *L)
             }
         }
         /* 4. the guideway's strong step: features of F_k at x_k and F_{k+1} at x_{k+1}, the update */
-        for (Py_ssize_t j = 0; j < 2 * nf; j++) features[j] = 0.0;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            const double a = force[i], c = f[i];
-            for (Py_ssize_t j = 0; j < nf; j++) {
-                features[j] += cache[j * n + i] * a;
-                features[nf + j] += cache[(nf + j) * n + i] * c;
-            }
-        }
+        features_core(cache, force, f, n, nf, features);
         advance_core(update_t, load_rows, work, features, L->z, adv);
         times[1] += dt;
         memcpy(x, pred, (size_t)n * sizeof(double));
