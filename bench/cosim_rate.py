@@ -21,6 +21,12 @@ the same way: ``ems_lockstep_steps_per_s`` and ``ems_to_open_loop_ratio`` (each 
 open-loop run just before it; medians), the cost of the strong coupling's compute per step
 beside the transport's.
 
+Beside each rate, each node's process CPU time per step over its run (``guideway_cpu_us_per_step``,
+``vehicle_cpu_us_per_step``, and the ``ems_`` twins; medians: every thread of the process, DDS's
+included, from the node summaries' ``process_cpu_us_per_step``). On a shared machine the rate
+counts the other processes and the host's stolen time too; the CPU per step is the nodes' own
+work, so it tells the code's cost from the machine's.
+
 ``--json`` prints one last line ``{"lockstep_steps_per_s": .., "raw_pingpong_per_s": .., "ratio": ..}``.
 Every process uses loopback-only discovery and a leased domain id.
 """
@@ -123,7 +129,7 @@ def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
     the EMS car (``vehicle_config=config/vehicle_ems.yaml``) runs strongly coupled at 1 ms."""
     from maglev_guideway.vehicle import load_vehicle_params
 
-    summary = work / "lockstep.json"
+    summary, vehicle_summary = work / "lockstep.json", work / "lockstep_vehicle.json"
     vparams = load_vehicle_params(vehicle_config)
     end = vparams.start_position + vparams.speed * steps * 1e-3 + 1e-6
     guideway = procs.start(procs.node_command("guideway_node", [
@@ -131,12 +137,20 @@ def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
         "-p", f"load.length:={vparams.magnets.length!r}"]), env, work / "gw.log")
     vehicle = procs.start(procs.node_command("vehicle_node", [
         "--params-file", str(vehicle_config), "-p", f"executor:={executor_kind}",
-        "-p", f"end_position:={end!r}"]), env, work / "veh.log")
+        "-p", f"end_position:={end!r}", "-p", f"summary_path:={vehicle_summary}"]), env, work / "veh.log")
     rc = procs.wait_exit(vehicle, 600.0)
     procs.stop(guideway)
     if rc != 0:
         raise RuntimeError(f"vehicle_node exited with {rc}: {(work / 'veh.log').read_text()[-2000:]}")
-    return json.loads(summary.read_text())
+    out = json.loads(summary.read_text())
+    out["vehicle_process_cpu_us_per_step"] = json.loads(vehicle_summary.read_text()).get("process_cpu_us_per_step")
+    return out
+
+
+def _median_of(runs: list[dict], key: str) -> float | None:
+    """The median of ``key`` over the runs' summaries (None where a node did not report it)."""
+    values = [r[key] for r in runs if r.get(key) is not None]
+    return statistics.median(values) if values else None
 
 
 def realtime(env: dict[str, str], seconds: float, work: Path) -> dict:
@@ -192,6 +206,8 @@ def main() -> int:
         "raw_pingpong_serialized_per_s": serialized,
         "ratio_to_serialized": statistics.median(lock_rates) / serialized,
         "lockstep_steps": locks[-1]["steps"], "executor": args.executor,
+        "guideway_cpu_us_per_step": _median_of(locks, "process_cpu_us_per_step"),
+        "vehicle_cpu_us_per_step": _median_of(locks, "vehicle_process_cpu_us_per_step"),
         "load_average_1min": os.getloadavg()[0],
     }
     if ems_runs:
@@ -200,7 +216,9 @@ def main() -> int:
         result.update(ems_lockstep_steps_per_s=statistics.median(ems_rates),
                       ems_to_open_loop_ratio=statistics.median(ems_ratios),
                       ems_lockstep_runs_steps_per_s=ems_rates, ems_to_open_loop_ratio_runs=ems_ratios,
-                      ems_lockstep_steps=ems_runs[-1]["steps"], ems_strong_steps=ems_runs[-1].get("strong_steps"))
+                      ems_lockstep_steps=ems_runs[-1]["steps"], ems_strong_steps=ems_runs[-1].get("strong_steps"),
+                      ems_guideway_cpu_us_per_step=_median_of(ems_runs, "process_cpu_us_per_step"),
+                      ems_vehicle_cpu_us_per_step=_median_of(ems_runs, "vehicle_process_cpu_us_per_step"))
     if rt:
         result.update(realtime_steps=rt["steps"], realtime_published_fraction=rt["published_fraction"],
                       realtime_lateness_p50_ms=rt["lateness_p50_ms"], realtime_lateness_p99_ms=rt["lateness_p99_ms"],

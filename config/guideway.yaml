@@ -73,6 +73,9 @@
       points: 49                   # runtime; points per deck per span (the profile covers the whole line)
       exaggeration: 200.0          # 1, runtime; vertical scale of the drawn shapes (visualisation only)
       deck_spacing: 1.5            # m, runtime; drawn distance of the bridge line below the rail line
+    clock:
+      rate: 0.0                    # Hz of sim time, runtime; lockstep /clock; 0 = every step. Lower (Gazebo's
+                                   # gazebo_ros_init: 10 Hz) spares each use_sim_time subscriber a callback a step
     diagnostics:
       period: 1.0                  # s (wall), runtime; /diagnostics
     lockstep:

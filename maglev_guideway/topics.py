@@ -126,7 +126,7 @@ BODY_MOTION = Topic(
                 "car (m); rates in velocity, accelerations in effort (downward and nose-down positive)")
 
 CLOCK = Topic(
-    "/clock", "rosgraph_msgs/msg/Clock", "guideway", "once per step (lockstep only)",
+    "/clock", "rosgraph_msgs/msg/Clock", "guideway", "once per step, or at clock.rate (lockstep only)",
     QosProfile(history="keep_last", depth=1, reliability="best_effort", durability="volatile"),
     "what rosgraph expects (rclcpp's ClockQoS, what rclpy's TimeSource subscribes with): best "
     "effort, keep last 1; only the newest time matters",

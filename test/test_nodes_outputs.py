@@ -130,3 +130,36 @@ def test_the_recording_holds_the_very_bytes_that_were_published(ros, tmp_path, w
             assert recorded[topic][stamp] == data, (topic, stamp)
     loads_recorded = recorded["/vehicle/magnet_loads"]
     assert [loads_recorded[k * DT_NS] for k in range(40)] == [CLEAN_JS(serialize_message(m)) for m in vehicle.sent]
+    assert sorted(recorded["/clock"]) == [k * DT_NS for k in range(1, 41)]     # clock.rate 0: every step
+
+
+def test_clock_rate_publishes_and_records_clock_every_so_many_steps(ros, tmp_path):
+    """``clock.rate: 100`` at dt = 1 ms: /clock with every tenth request only, on the wire and in
+    the recording (and re-sent only with a request that had one); the requests themselves are
+    unchanged, one a step."""
+    received: list[int] = []
+    lock = threading.Lock()
+
+    def keep(data: bytes) -> None:     # rosgraph_msgs/Clock: int32 sec, uint32 nanosec after the 4-byte header
+        sec, nanosec = struct.unpack_from("<iI", data, 4)
+        with lock:
+            received.append(sec * 1_000_000_000 + nanosec)
+
+    ros.node.create_subscription(Clock, "/clock", keep, CLOCK_QOS, raw=True)
+    bag = tmp_path / "bag"
+    guideway = ros.start("guideway_node", ["-p", f"record.path:={bag}", "-p", "clock.rate:=100.0"])
+    vehicle = Controller(ros)
+    vehicle.connect()
+    for _ in range(40):
+        vehicle.step()
+    wait_until(lambda: 40 * DT_NS in received, 10.0, "the /clock of step 40")
+    assert procs.stop(guideway) == 0
+    with lock:
+        assert received and all(stamp % (10 * DT_NS) == 0 for stamp in received), received
+    recorded: dict[str, list[int]] = {}
+    mcap_path, _ = find_mcap(bag)
+    with open(mcap_path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages():
+            recorded.setdefault(channel.topic, []).append(message.log_time)
+    assert sorted(recorded["/clock"]) == [k * DT_NS for k in (10, 20, 30, 40)]
+    assert sorted(recorded["/guideway/rail_at_magnets"]) == [k * DT_NS for k in range(1, 41)]

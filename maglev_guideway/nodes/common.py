@@ -301,6 +301,47 @@ class Throttle:
         return False
 
 
+class RunClock:
+    """A node's run from its first step to its latest: the wall time (steady clock, s) and the
+    process's CPU time (s, every thread: the executor's and DDS's included).
+
+    Their ratio tells the node's own work from its waiting. On a shared machine the wall-clock
+    rate also counts the other processes and the host's stolen time, so the benches
+    (``bench/cosim_rate.py``, ``bench/realtime_ems.py``) report the CPU per step beside it.
+    """
+
+    def __init__(self) -> None:
+        self.first_wall: float | None = None    #: s, steady clock at the first step
+        self.last_wall: float | None = None     #: s, steady clock at the latest step
+        self._first_cpu = 0.0
+        self._last_cpu = 0.0
+
+    def first(self, wall: float | None = None) -> None:
+        """At the start of a step: the run's start, if this is its first step (``wall``: the
+        step's steady-clock time, s, if the caller has read it)."""
+        if self.first_wall is None:
+            self.first_wall = time.monotonic() if wall is None else wall
+            self._first_cpu = time.process_time()
+
+    def latest(self) -> None:
+        """At the end of a step: the run's end so far."""
+        self.last_wall = time.monotonic()
+        self._last_cpu = time.process_time()
+
+    @property
+    def wall(self) -> float:
+        """s, steady-clock time from the first step's start to the latest step's end (0 before)."""
+        if self.first_wall is None or self.last_wall is None:
+            return 0.0
+        return self.last_wall - self.first_wall
+
+    def cpu_us_per_step(self, steps: int) -> float | None:
+        """µs of process CPU time per step over the run (None before a step ended)."""
+        if self.first_wall is None or self.last_wall is None or steps <= 0:
+            return None
+        return 1e6 * (self._last_cpu - self._first_cpu) / steps
+
+
 class ThrottledLog:
     """Per-key throttled logging: ``log(node, 'warn', key, text)`` at most once per period."""
 

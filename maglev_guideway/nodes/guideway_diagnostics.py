@@ -35,7 +35,7 @@ class GuidewayDiagnostics:
         """Counters and timing figures (diagnostics and the JSON summary)."""
         c = self.counters
         steps = c["steps"]
-        wall = ((self._last_step_wall or 0.0) - (self._first_step_wall or 0.0)) if steps else 0.0
+        wall = self._run_clock.wall if steps else 0.0
         lat = self._lateness
         out: dict[str, Any] = {
             "mode": self.mode, "steps": steps, "sim_time_s": self.sim.time, "wall_time_s": wall,
@@ -62,6 +62,7 @@ class GuidewayDiagnostics:
             out["loads_callback_us"] = 1e6 * self._cb_time / self._cb_count
         if steps and self.mode == "lockstep":
             out["step_to_request_us"] = 1e6 * self._request_time / steps
+        out["process_cpu_us_per_step"] = self._run_clock.cpu_us_per_step(steps)
         out["error"] = self.failure
         if self.recorder is not None:
             out.update(self.recorder.summary())

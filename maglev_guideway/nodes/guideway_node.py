@@ -69,7 +69,7 @@ from .. import topics
 from ..jsonsafe import write_json_atomically
 from ..model import ConfigError, GuidewayLine, from_flat, to_flat
 from . import recording
-from .common import (ThrottledLog, deliverable_publishers, guarded, ns_to_stamp, pub_qos, publishers_text, run_node,
+from .common import (RunClock, ThrottledLog, deliverable_publishers, guarded, ns_to_stamp, pub_qos, publishers_text, run_node,
                      seconds_to_ns, sub_qos)
 from ..model.realtime_corrector import LoadPlan, RailForecaster
 from .fleet import VehicleSlot, check_vehicles, join, prediction_subset, slices, split
@@ -151,12 +151,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._union_prediction_encoder = PredictionEncoder(self.frame_id)
         self._probe_encoder = JointStateEncoder(self.frame_id)
         self._loads_decoder = JointStateDecoder()
-        self._first_step_wall: float | None = None
-        self._last_step_wall: float | None = None
+        self._run_clock = RunClock()     # first to latest step: wall and process CPU time
         self._diag_prev = (time.monotonic(), 0, 0.0)
         self._lateness = LatenessLog()
         self._peaks = ProbePeaks()                  # the summary's probe peaks, every step (vectorised)
-        self._profile_every = self._profile_interval()
+        self._profile_every = self._steps_between("profile.rate")
+        self._clock_every = self._steps_between("clock.rate") or 1
         self._rt_origin_ns = 0
         self.schedule = RealtimeSchedule(self.dt, self.cfg["realtime.max_lag_s"])
         self._rejected_reported = 0     # rejected count at the last diagnostics (the level uses the news)
@@ -221,8 +221,9 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         return Limits(c["limits.max_force"], c["limits.max_speed"], c["limits.max_position"],
                       int(c["limits.max_magnets"]))
 
-    def _profile_interval(self) -> int:
-        rate = self.cfg["profile.rate"]
+    def _steps_between(self, key: str) -> int:
+        """Steps between two publications at the rate of ``key`` (Hz of sim time; 0 when it is 0)."""
+        rate = self.cfg[key]
         return 0 if rate <= 0.0 else max(1, int(round(1.0 / (rate * self.dt))))
 
     def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -252,7 +253,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             for name, value in changed.items():
                 self.cfg[name] = list(value) if name == "probes.positions" else value
             self.limits = self._limits()
-            self._profile_every = self._profile_interval()
+            self._profile_every = self._steps_between("profile.rate")
+            self._clock_every = self._steps_between("clock.rate") or 1
             self.schedule.max_lag = self.cfg["realtime.max_lag_s"]
             if "probes.positions" in changed:
                 self.sim.set_probes(self.cfg["probes.positions"] or None)     # []: every span's midspan
@@ -384,8 +386,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         """
         wall = time.monotonic()
         self._cb_start = time.perf_counter()
-        if self._first_step_wall is None:
-            self._first_step_wall = wall
+        self._run_clock.first(wall)
         answers = [s.answer if s.answer is not None else (NO_MAGNETS, False) for s in self.slots]
         for s in self.slots:
             s.answer = None
@@ -405,7 +406,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self._record_union_loads(*((parts, self._t_ns(self.sim.k)) if strong else (start, self._t_ns(self.sim.k - 1))))
         for s, part in zip(self.slots, parts):
             s.current = part
-        self._last_step_wall = time.monotonic()
+        self._run_clock.latest()
         self.counters["steps"] += 1
         self._rejected_in_a_row = 0
         if held:
@@ -416,10 +417,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
 
     def _publish_request(self) -> None:
         """Publish the rail prediction (lockstep, exact stepper, magnets known, someone
-        subscribed), then rail_at_magnets stamped t_k (it releases the controller), then /clock."""
+        subscribed), then rail_at_magnets stamped t_k (it releases the controller), then /clock (on
+        the steps of clock.rate)."""
         self._publish_prediction(self._stamp_ns(self.sim.k))
         self._publish_state(self._stamp_ns(self.sim.k))
-        if self.pub_clock is not None:
+        self._clock_bytes = b""
+        if self.pub_clock is not None and self.sim.k % self._clock_every == 0:     # at clock.rate
             self._clock_bytes = encode_clock(self._state_stamp_ns)
             self.pub_clock.publish(self._clock_bytes)
         now = time.monotonic()
@@ -495,8 +498,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                             s.prediction_pub.publish(s.prediction_bytes)
                 for s in waiting:
                     s.rail_pub.publish(s.state_bytes)
-                if self.pub_clock is not None:
-                    self.pub_clock.publish(encode_clock(self._state_stamp_ns))
+                if self.pub_clock is not None and self._clock_bytes:     # as the request had it
+                    self.pub_clock.publish(self._clock_bytes)
                 self._last_resend = now
                 self.counters["resent_requests"] += 1
             if waited >= self.cfg["lockstep.timeout_s"]:
@@ -562,8 +565,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
 
     def _realtime_step(self) -> None:
         wall = time.monotonic()
-        if self._first_step_wall is None:
-            self._first_step_wall = wall
+        self._run_clock.first(wall)
         step_ns = self._stamp_ns(self.sim.k)
         if self._forecasting():
             self._forecast_step(wall, step_ns)
@@ -600,7 +602,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
     def _stepped(self) -> int:
         """After a realtime step: count it and publish the rail under the magnets (the request);
         returns the new step's stamp (ns) for the rest of its outputs."""
-        self._last_step_wall = time.monotonic()
+        self._run_clock.latest()
         self.counters["steps"] += 1
         stamp_ns = self._stamp_ns(self.sim.k)
         self._publish_state(stamp_ns)
@@ -658,7 +660,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         recorder = self.recorder
         if recorder is not None:
             recorder.write("guideway/rail_at_magnets", self._state_bytes, stamp_ns, clean=False)
-            if self.pub_clock is not None:
+            if self._clock_bytes:       # as published (clock.rate)
                 recorder.write("/clock", self._clock_bytes, stamp_ns, clean=False)
         if self.cfg["probes.enabled"] and self.sim.probe_names:
             record = recorder is not None and recorder.records("guideway/probes")

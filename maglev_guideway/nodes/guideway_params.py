@@ -43,6 +43,10 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "cloud z; the cloud's deflection field is true size)", 0.0, 1e6, runtime=True),
     NodeParam("profile.deck_spacing", 1.5, "m", "drawn distance of the bridge line below the rail line",
               0.0, 100.0, runtime=True),
+    NodeParam("clock.rate", 0.0, "Hz", "lockstep: rate (in sim time) of /clock; 0 (default) = every step. "
+              "A lower rate (Gazebo's gazebo_ros_init publishes at 10 Hz) spares every use_sim_time "
+              "subscriber a callback a step; vehicle_node steps on the requests' stamps, not on /clock",
+              0.0, 1e6, runtime=True),
     NodeParam("diagnostics.period", 1.0, "s", "wall-clock period of /diagnostics", 0.05, 60.0, runtime=True),
     NodeParam("lockstep.timeout_s", 1.0, "s", "wall time without the awaited loads before "
               "lockstep.timeout_policy applies (and the warning level rises)", 0.001, 3600.0, runtime=True),

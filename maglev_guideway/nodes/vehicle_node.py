@@ -63,7 +63,7 @@ from .. import topics
 from ..jsonsafe import write_json_atomically
 from ..vehicle import VehicleConfigError, VehicleModel, VehicleParams, params_from_dict
 from .body_wire import BodyMotionEncoder
-from .common import (ThrottledLog, deliverable_publishers, guarded, pub_qos, publishers_text, run_node,
+from .common import (RunClock, ThrottledLog, deliverable_publishers, guarded, pub_qos, publishers_text, run_node,
                      seconds_to_ns, sub_qos)
 from .params import declare, vehicle_params
 from ..model.realtime_corrector import RailForecast, horizon_of
@@ -141,11 +141,9 @@ class VehicleNode(Node):
         self._rail_decoder = JointStateDecoder()
         self._prediction_decoder = JointStateDecoder()
         self._last_request_wall = time.monotonic()
-        self._gap_extremes = [math.inf, -math.inf]
-        self._first_wall: float | None = None
+        self._run_clock = RunClock()     # first to latest answer: wall and process CPU time
         self._cb_time = 0.0
         self._cb_count = 0
-        self._last_wall: float | None = None
         self._lock = threading.RLock()
 
         if self.mode == "lockstep" and not self.get_parameter("use_sim_time").value:
@@ -234,18 +232,15 @@ class VehicleNode(Node):
         self.pub_loads.publish(self._last_loads)
 
     def _publish_vehicle_state(self, stamp_ns: int) -> None:
-        """EMS: track the gap extremes; publish vehicle/gaps and vehicle/body_motion (each
-        while it has a subscriber), stamped ``stamp_ns``."""
+        """EMS: publish vehicle/gaps and vehicle/body_motion (each built only while it has a
+        subscriber), stamped ``stamp_ns``. (The summary's gap extremes are the model's, tracked at
+        every substep: :meth:`VehicleModel.status`.)"""
         if self.pub_body is not None and self.pub_body.get_subscription_count() > 0:
             self.pub_body.publish(self._body_encoder.encode(stamp_ns, self.model.body_motion()))
-        if self.pub_gaps is None:
-            return
-        tel = self.model.telemetry()
-        if self.pub_gaps.get_subscription_count() > 0:
+        if self.pub_gaps is not None and self.pub_gaps.get_subscription_count() > 0:
+            tel = self.model.telemetry()
             self.pub_gaps.publish(self._gaps_encoder.encode(stamp_ns, self.names, tel.gap, tel.gap_rate,
                                                             tel.current))
-        self._gap_extremes[0] = min(self._gap_extremes[0], float(np.min(tel.gap)))
-        self._gap_extremes[1] = max(self._gap_extremes[1], float(np.max(tel.gap)))
 
     def _run_over(self, stamp_ns: int) -> bool:
         """End of the run at ``stamp_ns`` (sim ns): levitation lost, ``duration`` elapsed, or
@@ -332,8 +327,7 @@ class VehicleNode(Node):
             if self.announce_end:
                 self._publish_leave(t_ns)
             return
-        if self._first_wall is None:
-            self._first_wall = time.monotonic()
+        self._run_clock.first()
         if strong:
             answer_ns = self._strong_answer(t_ns, r, rdot)
             if answer_ns is None:
@@ -342,7 +336,7 @@ class VehicleNode(Node):
             loads = self.model.magnet_loads(t, r)
             self._publish(t_ns, loads.position, loads.velocity, loads.force)
             answer_ns = t_ns
-        self._last_wall = time.monotonic()
+        self._run_clock.latest()
         self._answered_ns = t_ns
         self._prev_r, self._prev_rdot = r, rdot
         self._publish_vehicle_state(answer_ns)
@@ -451,11 +445,10 @@ class VehicleNode(Node):
         stamp_ns = self._origin_ns + seconds_to_ns(t)
         if self._run_over(seconds_to_ns(t)):
             return
-        if self._first_wall is None:
-            self._first_wall = time.monotonic()
+        self._run_clock.first()
         loads = self.model.magnet_loads(t, r)
         self._publish(stamp_ns, loads.position, loads.velocity, loads.force)
-        self._last_wall = time.monotonic()
+        self._run_clock.latest()
         self._prev_r, self._prev_rdot = r, rdot
         self._publish_vehicle_state(stamp_ns)
 
@@ -502,7 +495,7 @@ class VehicleNode(Node):
             assert self._predictor is not None
             self._predictor.record(0, loads.force)
             self._publish(self._origin_ns, loads.position, loads.velocity, loads.force)
-            self._first_wall = time.monotonic()
+            self._run_clock.first()
             return
         if self._run_over(seconds_to_ns(self.model.time)):
             return
@@ -531,7 +524,7 @@ class VehicleNode(Node):
             self._publish_vehicle_state(stamp_ns)
         else:   # no newer forecast: the last loads again, now and then (the guideway must not time them out)
             self._keep_alive()
-        self._last_wall = time.monotonic()
+        self._run_clock.latest()
 
     def _keep_alive(self) -> None:
         """Re-publish the last loads if none went out for 20 ms (a fifth of the guideway's
@@ -591,7 +584,8 @@ class VehicleNode(Node):
         out: dict[str, Any] = {
             "controller": self.vparams.controller, "mode": self.mode, "steps": self.counters["steps"],
             "sim_time_s": self.model.time, "finished": self.done,
-            "wall_time_s": (self._last_wall - self._first_wall) if self._first_wall and self._last_wall else 0.0,
+            "wall_time_s": self._run_clock.wall,
+            "process_cpu_us_per_step": self._run_clock.cpu_us_per_step(self.counters["steps"]),
             "rail_callback_us": 1e6 * self._cb_time / self._cb_count if self._cb_count else None,
             "repeated_requests": self.counters["repeated_requests"], "resets": self.counters["resets"],
             "coupling": self.coupling,   # realtime: strong = on the guideway's rail forecast
