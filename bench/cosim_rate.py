@@ -3,7 +3,7 @@ ping-pong of the same message sizes and executor, measured in the same run; and 
 mode at 1 kHz (fraction of steps published, lateness).
 
     python bench/cosim_rate.py [--steps 5000] [--roundtrips 5000] [--repeats 3] [--ems-steps 2000]
-                               [--realtime-s 5] [--json]
+                               [--clock-rate HZ] [--realtime-s 5] [--json]
 
 The shipping nodes run with their default configuration (config/guideway.yaml defaults,
 config/vehicle.yaml, open-loop vehicle). The ping-pong echoes rclpy JointState message objects
@@ -20,6 +20,9 @@ strongly coupled at 1 ms: the guideway's rail prediction, the vehicle's Newton s
 the same way: ``ems_lockstep_steps_per_s`` and ``ems_to_open_loop_ratio`` (each EMS run over the
 open-loop run just before it; medians), the cost of the strong coupling's compute per step
 beside the transport's.
+
+``--clock-rate HZ``: after each EMS run one more with /clock at that rate (the guideway's
+``clock.rate``; otherwise /clock goes out with every request), side by side: ``ems_clock_rate_*``.
 
 Beside each rate, each node's process CPU time per step over its run (``guideway_cpu_us_per_step``,
 ``vehicle_cpu_us_per_step``, and the ``ems_`` twins; medians: every thread of the process, DDS's
@@ -124,9 +127,10 @@ def pingpong(env: dict[str, str], roundtrips: int, magnets: int, executor_kind: 
 
 
 def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
-             vehicle_config: Path = CONFIG / "vehicle.yaml") -> dict:
+             vehicle_config: Path = CONFIG / "vehicle.yaml", clock_rate: float = 0.0) -> dict:
     """Lockstep steps/s of the two nodes (the guideway's own count from first to last step);
-    the EMS car (``vehicle_config=config/vehicle_ems.yaml``) runs strongly coupled at 1 ms."""
+    the EMS car (``vehicle_config=config/vehicle_ems.yaml``) runs strongly coupled at 1 ms;
+    ``clock_rate``: the guideway's clock.rate (Hz of sim time; 0 = /clock every step)."""
     from maglev_guideway.vehicle import load_vehicle_params
 
     summary, vehicle_summary = work / "lockstep.json", work / "lockstep_vehicle.json"
@@ -134,7 +138,7 @@ def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
     end = vparams.start_position + vparams.speed * steps * 1e-3 + 1e-6
     guideway = procs.start(procs.node_command("guideway_node", [
         "-p", f"summary_path:={summary}", "-p", f"executor:={executor_kind}",
-        "-p", f"load.length:={vparams.magnets.length!r}"]), env, work / "gw.log")
+        "-p", f"load.length:={vparams.magnets.length!r}", "-p", f"clock.rate:={clock_rate!r}"]), env, work / "gw.log")
     vehicle = procs.start(procs.node_command("vehicle_node", [
         "--params-file", str(vehicle_config), "-p", f"executor:={executor_kind}",
         "-p", f"end_position:={end!r}", "-p", f"summary_path:={vehicle_summary}"]), env, work / "veh.log")
@@ -175,6 +179,8 @@ def main() -> int:
                         "(default 3; the figures are medians)")
     parser.add_argument("--ems-steps", type=int, default=2000, help="lockstep steps of the EMS car, strongly "
                         "coupled at 1 ms, run after each open-loop run and reported beside its rate (0 = skip)")
+    parser.add_argument("--clock-rate", type=float, default=0.0, help="after each EMS run, one more with the "
+                        "guideway's clock.rate at this many Hz (sim time), reported as ems_clock_rate_* (0 = skip)")
     parser.add_argument("--realtime-s", type=float, default=5.0, help="realtime run length, s (0 = skip)")
     parser.add_argument("--executor", default="events", choices=("events", "single"))
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
@@ -188,11 +194,14 @@ def main() -> int:
     with procs.allocate_domain_id() as lease:
         env = procs.ros_env(lease.domain_id)
         raws = [pingpong(env, args.roundtrips, 1, args.executor)]
-        locks, ems_runs = [], []
+        locks, ems_runs, clocked_runs = [], [], []
         for _ in range(repeats):
             locks.append(lockstep(env, args.steps, work, args.executor))
             if args.ems_steps > 0:      # right after the open-loop run it is compared with
                 ems_runs.append(lockstep(env, args.ems_steps, work, args.executor, CONFIG / "vehicle_ems.yaml"))
+                if args.clock_rate > 0:     # and beside it, the same with /clock at clock.rate
+                    clocked_runs.append(lockstep(env, args.ems_steps, work, args.executor,
+                                                 CONFIG / "vehicle_ems.yaml", args.clock_rate))
             raws.append(pingpong(env, args.roundtrips, 1, args.executor))
         serialized = pingpong(env, args.roundtrips, 1, args.executor, serialized=True)
         rt = realtime(env, args.realtime_s, work) if args.realtime_s > 0 else {}
@@ -219,6 +228,13 @@ def main() -> int:
                       ems_lockstep_steps=ems_runs[-1]["steps"], ems_strong_steps=ems_runs[-1].get("strong_steps"),
                       ems_guideway_cpu_us_per_step=_median_of(ems_runs, "process_cpu_us_per_step"),
                       ems_vehicle_cpu_us_per_step=_median_of(ems_runs, "vehicle_process_cpu_us_per_step"))
+    if clocked_runs:
+        clocked = [run["steps_per_s"] for run in clocked_runs]
+        result.update(ems_clock_rate_hz=args.clock_rate, ems_clock_rate_steps_per_s=statistics.median(clocked),
+                      ems_clock_rate_runs_steps_per_s=clocked,
+                      ems_clock_rate_guideway_cpu_us_per_step=_median_of(clocked_runs, "process_cpu_us_per_step"),
+                      ems_clock_rate_vehicle_cpu_us_per_step=_median_of(clocked_runs,
+                                                                         "vehicle_process_cpu_us_per_step"))
     if rt:
         result.update(realtime_steps=rt["steps"], realtime_published_fraction=rt["published_fraction"],
                       realtime_lateness_p50_ms=rt["lateness_p50_ms"], realtime_lateness_p99_ms=rt["lateness_p99_ms"],
