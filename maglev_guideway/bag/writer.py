@@ -33,7 +33,7 @@ import time
 import weakref
 from collections import deque
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, TypeVar
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import Writer as McapWriter
@@ -75,10 +75,30 @@ def _close_open_writers() -> None:  # pragma: no cover - exercised at interprete
             pass
 
 
+def check_writer_arguments(topics: Mapping[str, Any], overflow: str, compression: str, chunk_period: float) -> None:
+    """The arguments both bag writers take, checked before anything is created.
+
+    Raises:
+        ValueError: an unknown overflow policy or compression, chunk_period <= 0, no topics.
+    """
+    if overflow not in ("drop", "wait"):
+        raise ValueError('overflow must be "drop" or "wait"')
+    if compression not in _COMPRESSION:
+        raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
+    if chunk_period <= 0:
+        raise ValueError("chunk_period must be > 0 s")
+    if not topics:
+        raise ValueError("a bag needs at least one topic")
+
+
+_Writer = TypeVar("_Writer", bound="WriterFace")
+
+
 class WriterFace:
-    """The read-only face both bag writers share (:class:`BagWriter` here, and
+    """What both bag writers share (:class:`BagWriter` here, and
     :class:`~.writer_process.BagWriterProcess`, which writes in a child process): the bag's paths,
-    the first error and the declared topics, from the attributes each sets up."""
+    the first error and the declared topics, from the attributes each sets up; the context manager
+    and ``repr`` over each one's :meth:`close` and :meth:`status`."""
 
     _path: Path
     _mcap_name: str
@@ -109,6 +129,30 @@ class WriterFace:
     def topics(self) -> dict[str, str]:
         """``{topic: type name}``."""
         return {t.name: t.spec_type for t in self._topic_list}
+
+    def status(self) -> WriterStatus:
+        """A snapshot of the counters and the error state."""
+        raise NotImplementedError
+
+    def close(self, timeout: float | None = 30.0) -> WriterStatus:
+        """Finish the bag (idempotent); returns the final status."""
+        raise NotImplementedError
+
+    def raise_if_failed(self) -> None:
+        """Raise :class:`BagWriteError` if an error has happened."""
+        if self._error is not None:
+            raise BagWriteError(self._error)
+
+    def __enter__(self: _Writer) -> _Writer:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        s = self.status()
+        return (f"{type(self).__name__}({str(self._path)!r}, ok={s.ok}, written={s.written}, "
+                f"dropped={s.dropped}, closed={s.closed})")
 
 
 class BagWriter(WriterFace):
@@ -160,14 +204,7 @@ class BagWriter(WriterFace):
         strict: bool = False,
         overflow: str = "drop",
     ) -> None:
-        if overflow not in ("drop", "wait"):
-            raise ValueError('overflow must be "drop" or "wait"')
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
-        if chunk_period <= 0:
-            raise ValueError("chunk_period must be > 0 s")
-        if not topics:
-            raise ValueError("a bag needs at least one topic")
+        check_writer_arguments(topics, overflow, compression, chunk_period)
         self._path = Path(path)
         self._mcap_name = mcap_file_name(self._path)
         self._compression = compression
@@ -331,11 +368,6 @@ class BagWriter(WriterFace):
             last_rejected=self._last_reject,
         )
 
-    def raise_if_failed(self) -> None:
-        """Raise :class:`BagWriteError` if an error has happened."""
-        if self._error is not None:
-            raise BagWriteError(self._error)
-
     def close(self, timeout: float | None = 30.0) -> WriterStatus:
         """Record what is queued, write the MCAP summary/index and the final
         ``metadata.yaml``. Idempotent; safe from signal handlers' follow-up code (not from the
@@ -353,17 +385,6 @@ class BagWriter(WriterFace):
         self._closed = True
         _OPEN_WRITERS.discard(self)
         return self.status()
-
-    def __enter__(self) -> "BagWriter":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        s = self.status()
-        return (f"BagWriter({str(self._path)!r}, ok={s.ok}, written={s.written}, "
-                f"dropped={s.dropped}, closed={s.closed})")
 
     # ------------------------------------------------------------------------------------
     # error handling

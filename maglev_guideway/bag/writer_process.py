@@ -70,8 +70,8 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from .writer import BagWriter, WriterFace, make_topics, to_cdr, warm_up_rclpy
-from .writer_support import _COMPRESSION, BagWriteError, TopicSpec, WriterStatus, mcap_file_name
+from .writer import BagWriter, WriterFace, check_writer_arguments, make_topics, to_cdr, warm_up_rclpy
+from .writer_support import BagWriteError, TopicSpec, WriterStatus, mcap_file_name
 
 __all__ = ["BagWriterProcess", "WRITER_KINDS"]
 
@@ -164,16 +164,9 @@ class BagWriterProcess(WriterFace):
         mmap_threshold: bool = True,
         start_timeout: float = 60.0,
     ) -> None:
-        if overflow not in ("drop", "wait"):
-            raise ValueError('overflow must be "drop" or "wait"')
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
-        if chunk_period <= 0:
-            raise ValueError("chunk_period must be > 0 s")
+        check_writer_arguments(topics, overflow, compression, chunk_period)
         if batch_period <= 0 or batch_bytes <= 0:
             raise ValueError("batch_bytes and batch_period must be > 0")
-        if not topics:
-            raise ValueError("a bag needs at least one topic")
         self._path = Path(path)
         self._mcap_name = mcap_file_name(self._path)
         self._topic_list = make_topics(topics)
@@ -318,11 +311,6 @@ class BagWriterProcess(WriterFace):
             last_rejected=r.last_rejected if r else None,
         )
 
-    def raise_if_failed(self) -> None:
-        """Raise :class:`BagWriteError` if an error has happened."""
-        if self._error is not None:
-            raise BagWriteError(self._error)
-
     def close(self, timeout: float | None = 30.0) -> WriterStatus:
         """Hand over what is batched, have the child finish the bag (summary, index, final
         ``metadata.yaml``, lock released) and wait for it to end. Idempotent. Returns the final
@@ -346,17 +334,6 @@ class BagWriterProcess(WriterFace):
         self._closed = True
         _OPEN.discard(self)
         return self.status()
-
-    def __enter__(self) -> "BagWriterProcess":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        s = self.status()
-        return (f"BagWriterProcess({str(self._path)!r}, ok={s.ok}, written={s.written}, "
-                f"dropped={s.dropped}, closed={s.closed})")
 
     # ------------------------------------------------------------------------------------
     # the node's side
