@@ -155,8 +155,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._diag_prev = (time.monotonic(), 0, 0.0)
         self._lateness = LatenessLog()
         self._peaks = ProbePeaks()                  # the summary's probe peaks, every step (vectorised)
-        self._profile_every = self._steps_between("profile.rate")
-        self._clock_every = self._steps_between("clock.rate") or 1
+        self._set_rates()     # _profile_every, _clock_every
         self._rt_origin_ns = 0
         self.schedule = RealtimeSchedule(self.dt, self.cfg["realtime.max_lag_s"])
         self._rejected_reported = 0     # rejected count at the last diagnostics (the level uses the news)
@@ -226,6 +225,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         rate = self.cfg[key]
         return 0 if rate <= 0.0 else max(1, int(round(1.0 / (rate * self.dt))))
 
+    def _set_rates(self) -> None:
+        """The steps between two profiles (0: off) and two /clock messages (1: every step), from
+        profile.rate and clock.rate."""
+        self._profile_every = self._steps_between("profile.rate")
+        self._clock_every = self._steps_between("clock.rate") or 1
+
     def _check_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         """On-set: validate a change (the fixed parameters are read-only: ROS itself refuses them)."""
         for p in params:
@@ -253,8 +258,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             for name, value in changed.items():
                 self.cfg[name] = list(value) if name == "probes.positions" else value
             self.limits = self._limits()
-            self._profile_every = self._steps_between("profile.rate")
-            self._clock_every = self._steps_between("clock.rate") or 1
+            self._set_rates()
             self.schedule.max_lag = self.cfg["realtime.max_lag_s"]
             if "probes.positions" in changed:
                 self.sim.set_probes(self.cfg["probes.positions"] or None)     # []: every span's midspan
