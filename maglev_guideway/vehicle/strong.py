@@ -161,7 +161,9 @@ def _train_sensitivities(dyn: TrainDynamics, y: list[float], dt: float, r0: list
     r1a, v1a = np.asarray(r1, dtype=float), np.asarray(v1, dtype=float)
     d_r, d_v = np.zeros((n, n)), np.zeros((n, n))
     y_r, y_v = np.zeros((dyn.size, n)), np.zeros((dyn.size, n))
-    for car, yk, sl, idx in zip(dyn.cars, dyn.split(y), dyn._slices, dyn._index):
+    per = dyn.per_car
+    for k, (car, yk) in enumerate(zip(dyn.cars, dyn.split(y))):
+        sl, idx = slice(k * per, (k + 1) * per), dyn.car_state_index(k)     # car k's magnets, states
         b_r, b_v, c_r, c_v = _sensitivities(car, yk, dt, r0[sl], v0[sl], r1a[sl], v1a[sl], substeps)
         d_r[sl, sl], d_v[sl, sl] = b_r, b_v
         y_r[idx, sl], y_v[idx, sl] = c_r, c_v

@@ -133,8 +133,7 @@ class EmsController:
         f_k = prediction.force
         guess = f_k if self._last_force is None else 2.0 * f_k - self._last_force
         res = solve_strong_step(self._dyn, self._y, float(dt), rail, rail_rate, prediction, self._substeps,
-                                guess=guess, rail_sensitivities=self._sens, single_update=self.single_update,
-                                use_compiled=True)
+                                guess=guess, rail_sensitivities=self._sens, single_update=self.single_update)
         # Keep the vehicle's rail sensitivities while Newton converges in ≤ 3 evaluations.
         self._sens = res.rail_sensitivities if res.iterations <= 3 or res.sensitivities_fresh else None
         self._y = res.state
