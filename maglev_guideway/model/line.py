@@ -70,6 +70,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..records import frozen_record
+from . import kernels
 from .formulations import build_guideway
 from .integrators import ExactDiscretisation, ExactStepper, Stepper, make_stepper
 from .interface import InterfaceJacobian, RailPrediction
@@ -871,7 +872,8 @@ class LineInterface:
         on the segment's model only, so one serves every segment), or None: the numpy twin runs."""
         if self._compiled is False:
             ij = self.interface(0, 0)
-            self._compiled = (ij._kernel, ij._plan, ij._nf) if ij._kernel is not None else None
+            plan = ij.kernel_plan           # None where the numpy twin runs
+            self._compiled = (kernels.compiled, plan, ij.guideway.n_load_features) if plan is not None else None
         return self._compiled      # type: ignore[return-value]
 
     def _one_segment(self, x: FloatArray) -> int | None:
