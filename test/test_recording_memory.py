@@ -1,6 +1,7 @@
-"""nodes/recording.py fixes glibc's mmap threshold while a node records (the chunk buffers are
-mapped and unmapped instead of fragmenting the heap; the figures are bench/soak.py's), and leaves
-an explicit ``MALLOC_MMAP_THRESHOLD_`` alone."""
+"""maglev_guideway.linux fixes glibc's mmap threshold where a bag is written (the node with the
+thread writer, the writer's child process: the chunk buffers are mapped and unmapped instead of
+fragmenting the heap; the figures are bench/soak.py's), and leaves an explicit
+``MALLOC_MMAP_THRESHOLD_`` alone."""
 from __future__ import annotations
 
 import platform
@@ -8,8 +9,7 @@ import sys
 
 import pytest
 
-pytest.importorskip("rclpy")
-from maglev_guideway.nodes import recording  # noqa: E402
+from maglev_guideway import linux
 
 glibc = pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
                            reason="glibc's mallopt")
@@ -18,10 +18,10 @@ glibc = pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc
 @glibc
 def test_the_threshold_is_fixed_on_glibc(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
-    assert recording.MMAP_THRESHOLD == 128 * 1024        # glibc's DEFAULT_MMAP_THRESHOLD_MIN
-    assert recording.fix_mmap_threshold() is True
+    assert linux.MMAP_THRESHOLD == 128 * 1024        # glibc's DEFAULT_MMAP_THRESHOLD_MIN
+    assert linux.fix_mmap_threshold() is True
 
 
 def test_an_explicit_environment_setting_is_left_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "65536")
-    assert recording.fix_mmap_threshold() is False
+    assert linux.fix_mmap_threshold() is False

@@ -35,10 +35,7 @@ from rclpy.node import Node
 
 from .. import topics as registry
 from ..bag.writer_process import WRITER_KINDS
-from ..linux import MMAP_THRESHOLD, fix_mmap_threshold  # noqa: F401  (re-exported)
-
-#: ``record.writer`` values
-WRITERS = WRITER_KINDS
+from ..linux import fix_mmap_threshold
 
 
 class Recorder:
@@ -101,11 +98,12 @@ class Recorder:
 
 
 def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str = "wait",
-                  parameters: Mapping[str, Any] | None = None, writer: str = "process") -> Recorder | None:
+                  parameters: Mapping[str, Any] | None = None, writer: str = "thread") -> Recorder | None:
     """A :class:`Recorder` for ``topics`` in the bag folder ``path``, or None ('' = off).
 
-    ``writer`` (``record.writer``): ``"process"`` (:class:`~maglev_guideway.bag.BagWriterProcess`)
-    or ``"thread"`` (:class:`~maglev_guideway.bag.BagWriter`); see the module docstring.
+    ``writer`` (``record.writer``): ``"thread"`` (:class:`~maglev_guideway.bag.BagWriter`, the
+    node's default) or ``"process"`` (:class:`~maglev_guideway.bag.BagWriterProcess`); see the
+    module docstring.
 
     A topic that is not recordable (:data:`maglev_guideway.topics.RECORDABLE`) raises ValueError,
     naming it (a bad ``record.topics``: the node exits with status 2); so does a path that cannot
@@ -133,8 +131,8 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
         specs[absolute] = TopicSpec(entry.type, qos=entry.qos)
     if not specs:
         return None
-    if writer not in WRITERS:
-        raise ValueError(f"record.writer: {writer!r} is not one of {', '.join(WRITERS)}")
+    if writer not in WRITER_KINDS:
+        raise ValueError(f"record.writer: {writer!r} is not one of {', '.join(WRITER_KINDS)}")
     check_writable(path)  # RecordPathError (a ValueError) naming the path: exit 2 before the run
     custom = provenance.custom_data(dict(parameters)) if parameters else None
     log = node.get_logger()
