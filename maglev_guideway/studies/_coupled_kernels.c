@@ -339,20 +339,14 @@ static PyObject *coupled_run(PyObject *self, PyObject *args)
         Py_BEGIN_ALLOW_THREADS
         step_loop(&L);
         Py_END_ALLOW_THREADS
-        const int have_last = L.have_last, have_sens = L.have_sens, code = L.code;
-        const Py_ssize_t k = L.k, iterations = L.iterations, last_iterations = L.last_iterations;
-        const long long violation_step = L.violation_step, violation_magnet = L.violation_magnet;
-        const int violation_kind = L.violation_kind;
-        const double violation_gap = L.violation_gap, violation_time = L.violation_time, last_update = L.last_update;
-        (void)code;
         unsigned long long mask = 0;
         for (Py_ssize_t j = 0; j < n && j < 64; j++) if (flags[j]) mask |= 1ULL << j;
-        PyObject *viol = violation_step < 0 ? (Py_INCREF(Py_None), Py_None)
-                         : Py_BuildValue("(LLidd)", violation_step, violation_magnet, violation_kind, violation_gap,
-                                         violation_time);
+        PyObject *viol = L.violation_step < 0 ? (Py_INCREF(Py_None), Py_None)
+                         : Py_BuildValue("(LLidd)", L.violation_step, L.violation_magnet, L.violation_kind,
+                                         L.violation_gap, L.violation_time);
         if (viol) {
-            result = Py_BuildValue("(ninidKiN)", k, code, iterations, last_iterations, last_update, mask,
-                                   have_last | (have_sens << 1), viol);
+            result = Py_BuildValue("(ninndKiN)", L.k, L.code, L.iterations, L.last_iterations, L.last_update, mask,
+                                   L.have_last | (L.have_sens << 1), viol);
         }
     }
 done:
