@@ -7,7 +7,7 @@ channel metadata ``offered_qos_profiles`` / ``topic_type_hash``. They open in ``
 Foxglove, PlotJuggler, ``rosbags`` and ``mcap``.
 
 Recording (in the node; never blocks the step loop; :class:`BagWriterProcess`, the same API,
-does the writing in a child process: what the nodes use, see :mod:`.writer_process`)::
+does the writing in a child process: a node's ``record.writer: process``, see :mod:`.writer_process`)::
 
     from maglev_guideway.bag import BagWriter, TopicSpec, check_writable
 

@@ -44,7 +44,6 @@ vehicle (twice the kinetic energy of magnets and body, plus the secondary spring
 from __future__ import annotations
 
 import copy
-
 import dataclasses
 import math
 from dataclasses import dataclass
