@@ -101,8 +101,9 @@ def test_two_vehicle_nodes_with_a_half_patch_each_equal_the_whole_patch(tmp_path
 
 
 def test_realtime_guideway_holds_each_vehicles_latest_loads(ros, tmp_path: Path) -> None:
-    """Realtime with two vehicles: each vehicle gets the rail under its own magnets on its own
-    topic, and the guideway steps with both vehicles' held loads (its probe sees their sum)."""
+    """Realtime with two vehicles: each vehicle gets the rail under its own magnets, and only
+    those, on its own topic, and the guideway steps with the vehicles' held loads (the rail under
+    'front' sags)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
@@ -116,13 +117,17 @@ def test_realtime_guideway_holds_each_vehicles_latest_loads(ros, tmp_path: Path)
     ros.wait_for_publishers("/a/guideway/rail_at_magnets")   # our subscriptions see the run from its start
     ros.wait_for_publishers("/b/guideway/rail_at_magnets")
     front, rear = _half(tmp_path / "front.yaml", "front", 3.0), _half(tmp_path / "rear.yaml", "rear", 9.0)
-    for ns, config in (("a", front), ("b", rear)):   # 5 m/s from 10 m: about 5 s on the span
+    # 2 m/s from 10 m: 'front' (at 7 m) is on the span for 8.5 s of wall time. Each vehicle's
+    # clock starts with its own process, so a slow start of one leaves the other less of that.
+    for ns, config in (("a", front), ("b", rear)):
         ros.start("vehicle_node", ["--params-file", str(config), "-r", f"__ns:=/{ns}", "-p", "mode:=realtime",
                                    "-p", "guideway_node:=/guideway_node", "-p", "start_position:=10.0",
-                                   "-p", "speed:=5.0"], log=f"vehicle_{ns}.log")
+                                   "-p", "speed:=2.0"], log=f"vehicle_{ns}.log")
     wait_until(lambda: any(m.name == ["front"] for m in rail_a) and any(m.name == ["rear"] for m in rail_b),
                30.0, "each vehicle's rail on its own topic")
     assert guideway.poll() is None, ros.log_of(guideway)
-    # both magnets on the span load the rail under each: the rail under 'front' sags
-    wait_until(lambda: rail_a[-1].name == ["front"] and rail_a[-1].position[0] > 1e-4, 10.0, "a loaded rail")
+    # both magnets on the span load the rail under each: the rail under 'front' sags. Any message
+    # of the run counts (the subscription saw it from its start): the last one may already be of
+    # 'front' past the span's end, where the rail is at rest.
+    wait_until(lambda: any(m.name == ["front"] and m.position[0] > 1e-4 for m in rail_a), 10.0, "a loaded rail")
     assert all(m.name in ([], ["front"]) for m in rail_a) and all(m.name in ([], ["rear"]) for m in rail_b)
