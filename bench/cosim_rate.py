@@ -3,7 +3,7 @@ ping-pong of the same message sizes and executor, measured in the same run; and 
 mode at 1 kHz (fraction of steps published, lateness).
 
     python bench/cosim_rate.py [--steps 5000] [--roundtrips 5000] [--repeats 3] [--ems-steps 2000]
-                               [--clock-rate HZ] [--realtime-s 5] [--json]
+                               [--clock-rate HZ] [--one-step] [--realtime-s 5] [--json]
 
 The shipping nodes run with their default configuration (config/guideway.yaml defaults,
 config/vehicle.yaml, open-loop vehicle). The ping-pong echoes rclpy JointState message objects
@@ -16,13 +16,16 @@ subscriptions, ``Publisher.publish(bytes)``), the transport the nodes themselves
 ``raw_pingpong_serialized_per_s`` and ``ratio_to_serialized``.
 
 After each open-loop lockstep run the EMS car (config/vehicle_ems.yaml, ``--ems-steps`` steps,
-strongly coupled at 1 ms: the guideway's rail prediction, the vehicle's Newton solve) runs
-the same way: ``ems_lockstep_steps_per_s`` and ``ems_to_open_loop_ratio`` (each EMS run over the
+strongly coupled at 1 ms: the guideway's rail forecast of ``lockstep.horizon`` steps, 10 as
+shipped, the vehicle's Newton solves against it, one load plan an exchange) runs the same
+way: ``ems_lockstep_steps_per_s`` and ``ems_to_open_loop_ratio`` (each EMS run over the
 open-loop run just before it; medians), the cost of the strong coupling's compute per step
 beside the transport's.
 
 ``--clock-rate HZ``: after each EMS run one more with /clock at that rate (the guideway's
 ``clock.rate``; otherwise /clock goes out with every request), side by side: ``ems_clock_rate_*``.
+``--one-step``: after each EMS run one more with ``lockstep.horizon`` 1 (one exchange a step:
+the rail prediction and one answer per step), side by side: ``ems_one_step_*``.
 
 Beside each rate, each node's process CPU time per step over its run (``guideway_cpu_us_per_step``,
 ``vehicle_cpu_us_per_step``, and the ``ems_`` twins; medians: every thread of the process, DDS's
@@ -127,10 +130,12 @@ def pingpong(env: dict[str, str], roundtrips: int, magnets: int, executor_kind: 
 
 
 def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
-             vehicle_config: Path = CONFIG / "vehicle.yaml", clock_rate: float = 0.0) -> dict:
+             vehicle_config: Path = CONFIG / "vehicle.yaml", clock_rate: float = 0.0,
+             horizon: int | None = None) -> dict:
     """Lockstep steps/s of the two nodes (the guideway's own count from first to last step);
     the EMS car (``vehicle_config=config/vehicle_ems.yaml``) runs strongly coupled at 1 ms;
-    ``clock_rate``: the guideway's clock.rate (Hz of sim time; 0 = /clock every step)."""
+    ``clock_rate``: the guideway's clock.rate (Hz of sim time; 0 = /clock every step);
+    ``horizon``: its lockstep.horizon (None: the default)."""
     from maglev_guideway.vehicle import load_vehicle_params
 
     summary, vehicle_summary = work / "lockstep.json", work / "lockstep_vehicle.json"
@@ -138,7 +143,8 @@ def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
     end = vparams.start_position + vparams.speed * steps * 1e-3 + 1e-6
     guideway = procs.start(procs.node_command("guideway_node", [
         "-p", f"summary_path:={summary}", "-p", f"executor:={executor_kind}",
-        "-p", f"load.length:={vparams.magnets.length!r}", "-p", f"clock.rate:={clock_rate!r}"]), env, work / "gw.log")
+        "-p", f"load.length:={vparams.magnets.length!r}", "-p", f"clock.rate:={clock_rate!r}"]
+        + ([] if horizon is None else ["-p", f"lockstep.horizon:={horizon}"])), env, work / "gw.log")
     vehicle = procs.start(procs.node_command("vehicle_node", [
         "--params-file", str(vehicle_config), "-p", f"executor:={executor_kind}",
         "-p", f"end_position:={end!r}", "-p", f"summary_path:={vehicle_summary}"]), env, work / "veh.log")
@@ -155,6 +161,18 @@ def _median_of(runs: list[dict], key: str) -> float | None:
     """The median of ``key`` over the runs' summaries (None where a node did not report it)."""
     values = [r[key] for r in runs if r.get(key) is not None]
     return statistics.median(values) if values else None
+
+
+def _side_by_side(prefix: str, runs: list[dict], beside: list[dict]) -> dict:
+    """The figures of EMS runs made right after the default ones (``beside``): ``<prefix>_steps_per_s``
+    (median), the single runs, each run's rate over the default run before it, and the nodes'
+    CPU per step (medians)."""
+    rates = [run["steps_per_s"] for run in runs]
+    return {f"{prefix}_steps_per_s": statistics.median(rates), f"{prefix}_runs_steps_per_s": rates,
+            f"{prefix}_to_default_ratio": statistics.median(
+                [rate / run["steps_per_s"] for rate, run in zip(rates, beside)]),
+            f"{prefix}_guideway_cpu_us_per_step": _median_of(runs, "process_cpu_us_per_step"),
+            f"{prefix}_vehicle_cpu_us_per_step": _median_of(runs, "vehicle_process_cpu_us_per_step")}
 
 
 def realtime(env: dict[str, str], seconds: float, work: Path) -> dict:
@@ -181,6 +199,8 @@ def main() -> int:
                         "coupled at 1 ms, run after each open-loop run and reported beside its rate (0 = skip)")
     parser.add_argument("--clock-rate", type=float, default=0.0, help="after each EMS run, one more with the "
                         "guideway's clock.rate at this many Hz (sim time), reported as ems_clock_rate_* (0 = skip)")
+    parser.add_argument("--one-step", action="store_true", help="after each EMS run, one more with "
+                        "lockstep.horizon 1 (one exchange a step), reported as ems_one_step_*")
     parser.add_argument("--realtime-s", type=float, default=5.0, help="realtime run length, s (0 = skip)")
     parser.add_argument("--executor", default="events", choices=("events", "single"))
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
@@ -194,7 +214,7 @@ def main() -> int:
     with procs.allocate_domain_id() as lease:
         env = procs.ros_env(lease.domain_id)
         raws = [pingpong(env, args.roundtrips, 1, args.executor)]
-        locks, ems_runs, clocked_runs = [], [], []
+        locks, ems_runs, clocked_runs, one_step_runs = [], [], [], []
         for _ in range(repeats):
             locks.append(lockstep(env, args.steps, work, args.executor))
             if args.ems_steps > 0:      # right after the open-loop run it is compared with
@@ -202,6 +222,9 @@ def main() -> int:
                 if args.clock_rate > 0:     # and beside it, the same with /clock at clock.rate
                     clocked_runs.append(lockstep(env, args.ems_steps, work, args.executor,
                                                  CONFIG / "vehicle_ems.yaml", args.clock_rate))
+                if args.one_step:           # and the same with one exchange a step
+                    one_step_runs.append(lockstep(env, args.ems_steps, work, args.executor,
+                                                  CONFIG / "vehicle_ems.yaml", horizon=1))
             raws.append(pingpong(env, args.roundtrips, 1, args.executor))
         serialized = pingpong(env, args.roundtrips, 1, args.executor, serialized=True)
         rt = realtime(env, args.realtime_s, work) if args.realtime_s > 0 else {}
@@ -226,15 +249,13 @@ def main() -> int:
                       ems_to_open_loop_ratio=statistics.median(ems_ratios),
                       ems_lockstep_runs_steps_per_s=ems_rates, ems_to_open_loop_ratio_runs=ems_ratios,
                       ems_lockstep_steps=ems_runs[-1]["steps"], ems_strong_steps=ems_runs[-1].get("strong_steps"),
+                      ems_plan_steps=ems_runs[-1].get("plan_steps"), ems_plans=ems_runs[-1].get("plans"),
                       ems_guideway_cpu_us_per_step=_median_of(ems_runs, "process_cpu_us_per_step"),
                       ems_vehicle_cpu_us_per_step=_median_of(ems_runs, "vehicle_process_cpu_us_per_step"))
     if clocked_runs:
-        clocked = [run["steps_per_s"] for run in clocked_runs]
-        result.update(ems_clock_rate_hz=args.clock_rate, ems_clock_rate_steps_per_s=statistics.median(clocked),
-                      ems_clock_rate_runs_steps_per_s=clocked,
-                      ems_clock_rate_guideway_cpu_us_per_step=_median_of(clocked_runs, "process_cpu_us_per_step"),
-                      ems_clock_rate_vehicle_cpu_us_per_step=_median_of(clocked_runs,
-                                                                         "vehicle_process_cpu_us_per_step"))
+        result.update(ems_clock_rate_hz=args.clock_rate, **_side_by_side("ems_clock_rate", clocked_runs, ems_runs))
+    if one_step_runs:
+        result.update(_side_by_side("ems_one_step", one_step_runs, ems_runs))
     if rt:
         result.update(realtime_steps=rt["steps"], realtime_published_fraction=rt["published_fraction"],
                       realtime_lateness_p50_ms=rt["lateness_p50_ms"], realtime_lateness_p99_ms=rt["lateness_p99_ms"],

@@ -70,6 +70,14 @@ RAIL_AT_MAGNETS = Topic(
     description="rail position (deflection + irregularity, m) and rate (m/s) under each magnet, "
                 "footprint-averaged; the request for the next loads in lockstep")
 
+LOAD_PLAN = Topic(
+    "vehicle/load_plan", "sensor_msgs/msg/JointState", "vehicle",
+    "once per exchange, answering a lockstep rail_forecast (lockstep.horizon > 1)", _reliable(10),
+    "as vehicle/magnet_loads, whose answers it carries for several steps at once",
+    recordable=False, recorded_by_default=False,
+    description="the magnets' forces on the rail (N, downward positive) at each step of the exchange, "
+                "one row of the magnets per step, in effort (recorded as the per-step magnet_loads)")
+
 RAIL_PREDICTION = Topic(
     "guideway/rail_prediction", "sensor_msgs/msg/JointState", "guideway",
     "once per step, before rail_at_magnets, while subscribed (lockstep)", _reliable(1, "transient_local"),
@@ -81,10 +89,12 @@ RAIL_PREDICTION = Topic(
 
 RAIL_FORECAST = Topic(
     "guideway/rail_forecast", "sensor_msgs/msg/JointState", "guideway",
-    "once per realtime step, after rail_at_magnets, while subscribed (realtime)",
+    "once per realtime step, after rail_at_magnets, while subscribed (realtime); once per exchange, "
+    "before rail_at_magnets (lockstep with lockstep.horizon > 1)",
     QosProfile(history="keep_last", depth=1, reliability="best_effort", durability="volatile"),
     "realtime: only the newest forecast is of use (an older one still covers its horizon), so a lost "
-    "one is never worth a resend: best effort, keep last 1",
+    "one is never worth a resend: best effort, keep last 1; lockstep: a lost one is sent again with the "
+    "request it completes (lockstep.resend_period)",
     recordable=False, recorded_by_default=False,
     description="the rail under the magnets over the next realtime.forecast_horizon steps for any "
                 "forces: free response and Markov blocks (model/realtime_corrector.py), one float64 "
@@ -139,7 +149,7 @@ DIAGNOSTICS = Topic(
     description="the simulation's health: steps, rates, rejected loads, lateness, recording")
 
 #: Every topic, in the order of the contract.
-TOPICS: tuple[Topic, ...] = (MAGNET_LOADS, RAIL_AT_MAGNETS, RAIL_PREDICTION, RAIL_FORECAST, PROBES, PROFILE,
+TOPICS: tuple[Topic, ...] = (MAGNET_LOADS, LOAD_PLAN, RAIL_AT_MAGNETS, RAIL_PREDICTION, RAIL_FORECAST, PROBES, PROFILE,
                              PROFILE_MARKERS, GAPS, BODY_MOTION, CLOCK, DIAGNOSTICS)
 
 #: name -> Topic.

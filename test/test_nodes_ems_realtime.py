@@ -25,20 +25,25 @@ def cosim(*args: str, timeout: float = 240) -> tuple[subprocess.CompletedProcess
     return out, (json.loads(lines[-1]) if lines else {})
 
 
-def test_strong_lockstep_ems_cosim_at_1ms_equals_the_monolithic_run(tmp_path):
+@pytest.mark.parametrize("horizon", [10, 1])
+def test_strong_lockstep_ems_cosim_at_1ms_equals_the_monolithic_run(tmp_path, horizon: int):
     """The shipped EMS car over the shipped span at the controller's rate (dt = 1 ms), strongly
     coupled over DDS: levitation held, and the run is the monolithic one (``simulate
-    --vehicle-config``) to rounding: the two do the same arithmetic in the same order (the
-    wire carries float64), so 1e-12 of each figure is a bound on nothing but a changed order.
-    The recorded ``vehicle/body_motion`` is the monolithic body history, and ``analyze`` gives
-    the ride comfort of the car from it."""
+    --vehicle-config``) to rounding: the two do the same arithmetic (the wire carries float64),
+    in the same order for one exchange a step, and for the shipped ``lockstep.horizon`` of 10
+    steps an exchange with the rail of each step from the forecast's sums (the same terms
+    associated otherwise), so 1e-12 of each figure is a bound on nothing but a changed order.
+    Every step after the first (explicit) comes from a load plan, or none does. The recorded
+    ``vehicle/body_motion`` is the monolithic body history, and ``analyze`` gives the ride
+    comfort of the car from it."""
     vparams = load_vehicle_params(CONFIG / "vehicle_ems.yaml")
     limits = vparams.ems.gap_limits
     bag = tmp_path / "bag"
     out, s = cosim("--vehicle-config", str(CONFIG / "vehicle_ems.yaml"), "--set", "integrator.dt=0.001",
-                   "--record", str(bag))
+                   "--set", f"lockstep.horizon={horizon}", "--record", str(bag))
     assert out.returncode == 0, out.stderr
     assert s["controller"] == "ems" and s["coupling"] == "strong" and s["status_ok"] and s["rejected"] == 0
+    assert s["plan_steps"] == (s["steps"] - 1 if horizon > 1 else 0), s
     assert limits.min < s["min_gap_m"] <= s["max_gap_m"] < limits.max
     run = run_coupled(load_config(None, ["load.length=1.2"]), vparams)
     mono = run.summary

@@ -214,3 +214,37 @@ def test_wire_vector_layout_and_from_vector() -> None:
     assert one.horizon == 1 and np.array_equal(one.sensitivity[1, 1].ravel(), np.arange(15, 24))
     assert np.array_equal(one.rate_sensitivity[1, 1].ravel(), np.arange(24, 33))
     assert not one.sensitivity[0].any() and not one.sensitivity[1, 0].any()
+
+
+def test_forecast_steps_are_the_step_predictions_and_the_guideways_rail() -> None:
+    """ForecastSteps (a lockstep load plan, solved step by step) gives each step the inputs of
+    step_prediction with the forces chosen so far (the same sums associated otherwise: 1e-12 of
+    each vector's largest value), and the rail it starts each step from is the rail the guideway
+    reads after it has taken those forces (its own strong steps: exact for the linear guideway,
+    the forecast's rounding only, DEFINITIONS_TOL)."""
+    run = _guideway("irregularity.type=harmonic")
+    rng = np.random.default_rng(11)
+    n, big = 10, 6
+    x = 20.0 - 1.2 * np.arange(n)                       # the front footprints reach past x = L soon
+    v = np.full(n, 27.78)
+    f0 = 26_880.0 + 2000.0 * rng.standard_normal(n)
+    forecast = RailForecaster(run.interface).forecast(x, v, f0, big)
+    steps = forecast.steps()
+    forces = 26_880.0 + 2000.0 * rng.standard_normal((big, n))
+    f, xs = f0, x
+    for h in range(1, big + 1):
+        r0, v0, got = steps.next()
+        w0, u0, want = forecast.step_prediction(h, forces[: h - 1])
+        for a, b in ((r0, w0), (v0, u0), (got.deflection, want.deflection), (got.rate, want.rate)):
+            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))
+        assert np.array_equal(got.sensitivity, want.sensitivity) and np.array_equal(got.force, want.force)
+        assert np.array_equal(got.position, want.position) and got.time == want.time
+        r, rate = run.interface.rail(xs, v)              # the guideway after the forces F_{m+1..m+h-1}
+        assert np.max(np.abs(r0 - r)) <= DEFINITIONS_TOL * np.max(np.abs(r))
+        assert np.max(np.abs(v0 - rate)) <= DEFINITIONS_TOL * np.max(np.abs(rate))
+        steps.chose(forces[h - 1])
+        run.interface.step_strong(xs, v, f, forces[h - 1])
+        f, xs = forces[h - 1], xs + v * run.dt
+    assert steps.done == big
+    with pytest.raises(ValueError, match="6 steps are done"):
+        steps.next()

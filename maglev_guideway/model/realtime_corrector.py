@@ -88,7 +88,7 @@ from .interface import InterfaceJacobian, RailPrediction
 from .rail import RailUnderMagnets, with_irregularity
 from .structure import FloatArray, loaded_coordinates
 
-__all__ = ["LoadPlan", "RailForecast", "RailForecaster", "constitutive_end_force", "vector_size"]
+__all__ = ["ForecastSteps", "LoadPlan", "RailForecast", "RailForecaster", "constitutive_end_force", "vector_size"]
 
 
 @dataclass(frozen=True)
@@ -150,10 +150,14 @@ class RailForecast:
         else:
             r = self.rail[big] + self.rate[big] * ((h - big) * self.dt)
             v = self.rate[big].copy()
-        s, sv = self.blocks(h) if h else ([], [])
-        for j in range(h):
-            r += s[j] @ f[j]
-            v += sv[j] @ f[j]
+        if h == 0:
+            return r, v
+        if h <= big:         # Σ_j S_{h,j} f_j as one product over (j, column)
+            s, sv = self.sensitivity[h, 1:h + 1], self.rate_sensitivity[h, 1:h + 1]
+        else:
+            s, sv = (np.stack(b) for b in self.blocks(h))
+        r += np.einsum("jab,jb->a", s, f)
+        v += np.einsum("jab,jb->a", sv, f)
         return r, v
 
     def step_prediction(self, h: int, forces: ArrayLike) -> tuple[FloatArray, FloatArray, RailPrediction]:
@@ -167,13 +171,19 @@ class RailForecast:
         held = before[-1] if h > 1 else self.force
         r0, v0 = self.rail_at(h - 1, before)
         r1, v1 = self.rail_at(h, np.vstack([before, held]))
-        s, sv = self.blocks(h)
         big = self.horizon
+        s_hh, sv_hh = ((self.sensitivity[h, h], self.rate_sensitivity[h, h]) if h <= big
+                       else (self._lagged(self.sensitivity, 0), self._lagged(self.rate_sensitivity, 0)))
         position = self.position[h] if h <= big else self.position[big] + (h - big) * (self.position[big]
                                                                                       - self.position[big - 1])
         return r0, v0, RailPrediction(time=self.time + (h - 1) * self.dt, dt=self.dt, position=position,
                                       force=np.array(held), deflection=r1, rate=v1,
-                                      sensitivity=s[-1], rate_sensitivity=sv[-1])
+                                      sensitivity=s_hh, rate_sensitivity=sv_hh)
+
+    def steps(self) -> "ForecastSteps":
+        """The forecast's steps one after the other, for forces chosen step by step
+        (:class:`ForecastSteps`)."""
+        return ForecastSteps(self)
 
     def to_vector(self) -> FloatArray:
         """The forecast's numbers in one float64 vector (the wire layout): F_m (n); then r and ṙ
@@ -219,6 +229,54 @@ class RailForecast:
         return frozen_record(cls, time=float(time), dt=float(dt), force=head[:n], rail=rows[:, 0], rate=rows[:, 1],
                              sensitivity=both[0], rate_sensitivity=both[1],
                              position=np.asarray(position, dtype=float).reshape(big + 1, n))
+
+
+class ForecastSteps:
+    """The steps t_m → t_{m+1} → … → t_{m+H} of a :class:`RailForecast` taken in order, the end
+    force of each chosen before the next is asked for (a lockstep load plan: the vehicle solves
+    each step strongly against the forecast). The same inputs as :meth:`RailForecast.step_prediction`
+    with the forces chosen so far, built incrementally: rows h ≥ j of the rail accumulate
+    S_{h,j} (F_{m+j} − F_m) once F_{m+j} is chosen, so a step costs one product of the blocks of
+    one column instead of the sum over all earlier forces (equal to rounding).
+
+    Args:
+        forecast: the forecast of t_m.
+    """
+
+    def __init__(self, forecast: RailForecast) -> None:
+        self.forecast = forecast
+        self._rail = np.array(forecast.rail)       # rows h: r̂_{m+h} + Σ_{j chosen} S_{h,j} (F_{m+j} − F_m)
+        self._rate = np.array(forecast.rate)
+        self._held = forecast.force                # F_{m+h−1} of the coming step h
+        self.done = 0                              #: steps whose end force is chosen
+
+    def next(self) -> tuple[FloatArray, FloatArray, RailPrediction]:
+        """(r m, ṙ m/s at the start of step h = done + 1, its :class:`~.interface.RailPrediction`
+        with the force held at F_{m+h−1} and the sensitivity S_{h,h} to F_{m+h}).
+
+        Raises:
+            ValueError: every step of the horizon is done.
+        """
+        f = self.forecast
+        h = self.done + 1
+        if h > f.horizon:
+            raise ValueError(f"the forecast's {f.horizon} steps are done")
+        s, sv = f.sensitivity[h, h], f.rate_sensitivity[h, h]
+        d = self._held - f.force
+        return self._rail[h - 1].copy(), self._rate[h - 1].copy(), RailPrediction(
+            time=f.time + (h - 1) * f.dt, dt=f.dt, position=f.position[h], force=np.array(self._held),
+            deflection=self._rail[h] + s @ d, rate=self._rate[h] + sv @ d, sensitivity=s, rate_sensitivity=sv)
+
+    def chose(self, force: ArrayLike) -> None:
+        """F_{m+h} (N) of the step h just solved: the rows h .. H take it in."""
+        f = self.forecast
+        j = self.done + 1
+        end = np.asarray(force, dtype=float)
+        d = end - f.force
+        self._rail[j:] += np.einsum("hab,b->ha", f.sensitivity[j:, j], d)
+        self._rate[j:] += np.einsum("hab,b->ha", f.rate_sensitivity[j:, j], d)
+        self._held = end.copy()
+        self.done = j
 
 
 def vector_size(count: int, horizon: int) -> int:

@@ -33,6 +33,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..model.interface import RailPrediction
+from ..model.structure import FloatArray
 from .guideway_core import NO_MAGNETS, MagnetSet
 from .schedule import LockstepGate
 
@@ -68,6 +69,10 @@ class VehicleSlot:
     left: bool = False                   #: it has finished its run (an empty answer)
     predicted_ns: int = -1               #: stamp of the rail prediction published to it for t_k
     prediction_bytes: bytes = b""
+    forecast_ns: int = -1                #: lockstep.horizon > 1: stamp of the rail forecast published for t_k
+    forecast_bytes: bytes = b""
+    forecast_horizon: int = 0            #: its horizon H (steps)
+    plan: FloatArray | None = None       #: lockstep: an accepted load plan (rows: F_{k+1..k+h}, N), not yet stepped
     state_bytes: bytes = b""             #: its current request (CDR), re-sent while waiting
     last_loads_wall: float = 0.0         #: s, steady clock of its last accepted loads
     # the node's ROS objects of this vehicle (its topics), and an encoder per topic (each keeps
@@ -75,7 +80,8 @@ class VehicleSlot:
     subscription: Any = None
     rail_pub: Any = None
     prediction_pub: Any = None
-    forecast_pub: Any = None             # realtime: guideway/rail_forecast
+    forecast_pub: Any = None             # guideway/rail_forecast
+    plan_subscription: Any = None        # lockstep.horizon > 1: vehicle/load_plan
     rail_encoder: Any = None
     prediction_encoder: Any = None
     forecast_encoder: Any = None
@@ -87,12 +93,13 @@ class VehicleSlot:
     @property
     def answered(self) -> bool:
         """Lockstep: the pending request needs nothing more from this vehicle."""
-        return self.answer is not None or self.left
+        return self.answer is not None or self.plan is not None or self.left
 
     def reset(self) -> None:
         """Back to the start of a run (the guideway's ``~/reset``)."""
         self.current, self.held, self.answer, self.left = NO_MAGNETS, None, None, False
         self.predicted_ns, self.prediction_bytes = -1, b""
+        self.forecast_ns, self.forecast_bytes, self.forecast_horizon, self.plan = -1, b"", 0, None
         self.gate.reset()
 
 

@@ -30,6 +30,7 @@ FloatArray = NDArray[np.float64]
 REJECT_REASONS: tuple[str, ...] = (
     "too_many_magnets", "length_mismatch", "empty_name", "duplicate_name", "non_finite",
     "position_limit", "speed_limit", "force_limit", "stamp_order", "stamp_ahead", "names_mismatch",
+    "plan_length",
 )
 
 

@@ -25,6 +25,10 @@ Modes:
   While waiting it re-publishes the request every ``lockstep.resend_period`` and warns
   (throttled); after ``lockstep.timeout_s`` the ``lockstep.timeout_policy`` applies: ``wait``
   keeps waiting, ``hold`` takes one step with the last loads (moved at their speed) per timeout.
+  With ``lockstep.horizon`` H > 1 and a controller on ``guideway/rail_forecast`` (one vehicle,
+  exact stepper, one span) the request goes out with the forecast of H steps instead of the
+  one-step prediction, and the answer is a ``vehicle/load_plan`` of up to H steps' forces,
+  stepped (and recorded step by step) before the next request (:meth:`GuidewayNode._plan_steps`).
 Several vehicles (parameter ``vehicles``, :mod:`.fleet`): the topics above are per vehicle, under
 its namespace (``<ns>/vehicle/magnet_loads``, ``<ns>/guideway/rail_at_magnets``,
 ``<ns>/guideway/rail_prediction``); the guideway steps with the union of their magnets, in
@@ -79,7 +83,7 @@ from .guideway_params import ALL_PARAMS, NODE_NAME, NODE_PARAMS, RUNTIME
 from .params import declare, model_params
 from .schedule import LatenessLog, LockstepGate, RealtimeSchedule, Verdict
 from .visuals import profile_cloud, profile_markers
-from .wire import JointStateDecoder, JointStateEncoder, PredictionEncoder, encode_clock
+from .wire import JointStateDecoder, JointStateEncoder, PredictionEncoder, encode_clock, header_stamp_ns
 
 
 class GuidewayNode(GuidewayDiagnostics, Node):
@@ -134,11 +138,19 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                       for ns in values["vehicles"]]
         self._multi = len(self.slots) > 1
         self.forecast_horizon: int = values["realtime.forecast_horizon"]
-        # realtime, one vehicle, exact stepper, one span (the forecast reads one segment's operators;
-        # not yet over a line of several): the rail forecast for a controller that subscribes
+        #: lockstep: steps per exchange with a forecasting controller (1: an exchange a step)
+        self.lockstep_horizon: int = values["lockstep.horizon"]
+        # realtime, or lockstep with a horizon; one vehicle, exact stepper, one span (the forecast
+        # reads one segment's operators; not yet over a line of several): the rail forecast for a
+        # controller that subscribes
+        forecasting = self.mode == "realtime" or self.lockstep_horizon > 1
         self._forecaster = (RailForecaster(self.sim.interface)
-                            if self.mode == "realtime" and not self._multi and self.sim.interface.exact
+                            if forecasting and not self._multi and self.sim.interface.exact
                             and self.sim.line.segments == 1 else None)
+        if self.mode == "lockstep" and self.lockstep_horizon > 1 and self._forecaster is None:
+            self.get_logger().info(
+                f"lockstep.horizon = {self.lockstep_horizon}: the lockstep rail forecast needs one vehicle, "
+                "integrator.method exact and one span; exchanging once a step (rail_prediction)")
         self._plan = LoadPlan()
         self._prefixes = [s.namespace for s in self.slots] if self._multi else None
         self._request_wall = time.monotonic()       # when the current request was first published
@@ -151,6 +163,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._union_prediction_encoder = PredictionEncoder(self.frame_id)
         self._probe_encoder = JointStateEncoder(self.frame_id)
         self._loads_decoder = JointStateDecoder()
+        self._plan_decoder = JointStateDecoder()
         self._run_clock = RunClock()     # first to latest step: wall and process CPU time
         self._diag_prev = (time.monotonic(), 0, 0.0)
         self._lateness = LatenessLog()
@@ -178,6 +191,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             slot.subscription = self.create_subscription(
                 JointState, slot.topic(topics.MAGNET_LOADS.name), functools.partial(self._on_loads, slot),
                 sub_qos(topics.MAGNET_LOADS), raw=True)
+            if self.mode == "lockstep" and self._forecaster is not None:
+                slot.plan_subscription = self.create_subscription(
+                    JointState, slot.topic(topics.LOAD_PLAN.name), functools.partial(self._on_plan, slot),
+                    sub_qos(topics.LOAD_PLAN), raw=True)
         self.pub_probes = publisher(JointState, topics.PROBES)
         self.pub_cloud = publisher(PointCloud2, topics.PROFILE)
         self.pub_markers = publisher(MarkerArray, topics.PROFILE_MARKERS)
@@ -200,7 +217,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         for entry in (topics.GAPS, topics.BODY_MOTION):    # the vehicle's own outputs, recorded here
             if self.recorder is not None and self.recorder.records(entry.name):
                 self.create_subscription(JointState, entry.name, functools.partial(self._record_vehicle, entry.name),
-                                         sub_qos(entry))
+                                         sub_qos(entry), raw=True)
 
         #: realtime: the stepping loop that :func:`.common.run_node` runs in the executor's thread
         self.realtime_loop: Callable[[Callable[[float], bool]], None] | None = None
@@ -298,11 +315,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self.get_logger().error(self.failure + "; ending the run")
 
     @guarded
-    def _record_vehicle(self, topic: str, msg: JointState) -> None:
+    def _record_vehicle(self, topic: str, data: bytes) -> None:
         """Record a vehicle output (``vehicle/gaps``, ``vehicle/body_motion``; stamped by the
-        vehicle with its sim time)."""
+        vehicle with its sim time), as the CDR bytes of the raw subscription (a vehicle sends
+        one a step: no deserialisation on the guideway's step path)."""
         if self.recorder is not None:
-            self.recorder.write(topic, msg, None)
+            self.recorder.write(topic, data, header_stamp_ns(data))
 
     @guarded
     def _on_loads(self, slot: VehicleSlot, data: bytes) -> None:
@@ -368,6 +386,58 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             if not self.paused and all(s.answered for s in self.slots):
                 self._lockstep_step()
 
+    @guarded
+    def _on_plan(self, slot: VehicleSlot, data: bytes) -> None:
+        t0 = time.perf_counter()
+        self._handle_plan(slot, data)
+        self._cb_time += time.perf_counter() - t0
+        self._cb_count += 1
+
+    def _handle_plan(self, slot: VehicleSlot, data: bytes) -> None:
+        """One ``vehicle/load_plan`` (lockstep, ``lockstep.horizon`` > 1): the answer to the rail
+        forecast of t_k, the forces F_{k+1..k+h} (1 <= h <= H) of the request's magnets, one row
+        per step in ``effort``. Checked as a whole (a plan is taken entirely or not at all), then
+        stepped (:meth:`_plan_steps`)."""
+        msg = self._plan_decoder.decode(data)
+        stamp_ns = msg.stamp_ns
+        with self._lock:
+            now_ns = self._t_ns(self.sim.k)
+            if stamp_ns < now_ns or (stamp_ns == now_ns and slot.answered):
+                self.counters["stale_dropped"] += 1     # a plan repeated for a re-sent request
+                return
+            if stamp_ns != slot.forecast_ns:
+                self._reject("stamp_ahead", f"a {topics.LOAD_PLAN.name} answers the {topics.RAIL_FORECAST.name} "
+                             f"of the pending request, stamped {now_ns / 1e9:.6f} s"
+                             + ("" if slot.forecast_ns == now_ns else " (none was published for it)"), stamp_ns)
+                return
+            names, n = slot.current.names, slot.current.count
+            if msg.name != names:
+                self._reject("names_mismatch", f"a load plan must name the magnets of the request {list(names)} "
+                             f"in their order, not {list(msg.name)}", stamp_ns)
+                return
+            forces = np.asarray(msg.effort, dtype=float)
+            rows = forces.size // n if n else 0
+            if not (forces.size == rows * n and 1 <= rows <= slot.forecast_horizon):
+                self._reject("plan_length", f"effort has {forces.size} values; allowed: h x {n} (a row of the "
+                             f"{n} magnets' forces per step) with 1 <= h <= {slot.forecast_horizon}, the "
+                             "forecast's horizon", stamp_ns)
+                return
+            if not np.all(np.isfinite(forces)):
+                self._reject("non_finite", "effort has NaN or inf", stamp_ns)
+                return
+            largest = float(np.abs(forces).max())
+            if largest > self.limits.max_force:
+                self._reject("force_limit", f"|effort| = {largest:g} N > limits.max_force = "
+                             f"{self.limits.max_force:g} N", stamp_ns)
+                return
+            slot.gate.accepted(stamp_ns)
+            slot.plan = forces.reshape(rows, n)
+            slot.last_loads_wall = time.monotonic()
+            self.counters["accepted"] += 1
+            self.counters["plans"] += 1
+            if not self.paused:
+                self._lockstep_step()
+
     # ------------------------------------------------------------------ lockstep
     def _t_ns(self, k: int) -> int:
         """Sim time of step k in ns (exact k dt when dt is a whole number of ns)."""
@@ -388,6 +458,9 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         the union of their magnets (:mod:`.fleet`), each vehicle's part explicit or strong as it
         answered (an explicit part is a strong one whose end force is its start force).
         """
+        if self.slots[0].plan is not None:      # one vehicle (the forecast is of one vehicle's magnets)
+            self._plan_steps()
+            return
         wall = time.monotonic()
         self._cb_start = time.perf_counter()
         self._run_clock.first(wall)
@@ -419,11 +492,61 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._request_time += time.perf_counter() - self._cb_start
         self._publish_outputs(self._stamp_ns(self.sim.k))
 
+    def _plan_steps(self) -> None:
+        """The steps of an accepted load plan: t_k -> t_{k+1} -> ... -> t_{k+h}, each a strong step
+        (the force linear from the one before to the plan's row; the magnets moving by the
+        guideway's kinematics), each recorded as a step of its own (the loads stamped t_{k+j} as a
+        strong answer's, the rail under the magnets, the probes); only the last publishes a
+        request (with the next forecast). The same steps as h one-step strong exchanges."""
+        slot = self.slots[0]
+        plan, slot.plan = slot.plan, None
+        assert plan is not None
+        self._cb_start = time.perf_counter()
+        self._run_clock.first(time.monotonic())
+        for j, end in enumerate(plan, start=1):
+            slot.current = self.sim.step_strong(slot.current, end)
+            self._record_union_loads([slot.current], self._t_ns(self.sim.k))
+            self.counters["steps"] += 1
+            self.counters["strong_steps"] += 1
+            self.counters["plan_steps"] += 1
+            if j < len(plan):
+                self._clock_bytes = b""         # /clock goes out with the requests
+                if self.recorder is not None:   # the rail under the magnets: only recorded (no request)
+                    self._publish_state(self._stamp_ns(self.sim.k), publish=False)
+                self._publish_outputs(self._stamp_ns(self.sim.k))
+        slot.held = (slot.current, self._t_ns(self.sim.k))     # lockstep.timeout_policy hold: the plan's last
+        self._run_clock.latest()
+        self._rejected_in_a_row = 0
+        self._publish_request()
+        self._request_time += time.perf_counter() - self._cb_start
+        self._publish_outputs(self._stamp_ns(self.sim.k))
+
+    def _publish_forecast(self, stamp_ns: int) -> bool:
+        """Lockstep with ``lockstep.horizon`` H > 1: ``guideway/rail_forecast`` of t_k over H steps
+        to a controller that subscribes (one vehicle, magnets known); its stamp and horizon are
+        remembered (only then is a ``vehicle/load_plan`` for t_k taken). True if published (the
+        one-step prediction is then not needed)."""
+        slot = self.slots[0]
+        slot.forecast_ns, slot.forecast_bytes, slot.forecast_horizon = -1, b"", 0
+        if (self._forecaster is None or self.mode != "lockstep" or not slot.current.names
+                or slot.forecast_pub.get_subscription_count() == 0):
+            return False
+        horizon = self.lockstep_horizon
+        forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,
+                                             horizon)
+        slot.forecast_bytes = slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names, forecast.to_vector())
+        slot.forecast_pub.publish(slot.forecast_bytes)
+        slot.forecast_ns, slot.forecast_horizon = stamp_ns, horizon
+        return True
+
     def _publish_request(self) -> None:
         """Publish the rail prediction (lockstep, exact stepper, magnets known, someone
         subscribed), then rail_at_magnets stamped t_k (it releases the controller), then /clock (on
         the steps of clock.rate)."""
-        self._publish_prediction(self._stamp_ns(self.sim.k))
+        if not self._publish_forecast(self._stamp_ns(self.sim.k)):
+            self._publish_prediction(self._stamp_ns(self.sim.k))
+        else:
+            self.slots[0].predicted_ns, self.slots[0].prediction_bytes = -1, b""
         self._publish_state(self._stamp_ns(self.sim.k))
         self._clock_bytes = b""
         if self.pub_clock is not None and self.sim.k % self._clock_every == 0:     # at clock.rate
@@ -470,16 +593,18 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 stamp_ns, join(sets, self._prefixes).names, prediction))
             self.recorder.write(topics.RAIL_PREDICTION.name, data, stamp_ns, clean=False)
 
-    def _publish_state(self, stamp_ns: int) -> None:
+    def _publish_state(self, stamp_ns: int, publish: bool = True) -> None:
         """Read the rail under the current magnets and publish it to each vehicle (its magnets;
-        serialized once, kept for re-sending and recording)."""
+        serialized once, kept for re-sending and recording; ``publish`` False: only that, for
+        the recording of a step inside a load plan, which is no request)."""
         sets = [s.current for s in self.slots]
         magnets = join(sets)
         z, rate = self.sim.rail_at(magnets)
         for s, index in zip(self.slots, slices(sets)):
             part = s.current
             s.state_bytes = s.rail_encoder.encode(stamp_ns, part.names, z[index], rate[index], part.force)
-            s.rail_pub.publish(s.state_bytes)
+            if publish:
+                s.rail_pub.publish(s.state_bytes)
         self._state_bytes = (self.slots[0].state_bytes if not self._multi else self._union_encoder.encode(
             stamp_ns, join(sets, self._prefixes).names, z, rate, magnets.force))
         self._state_stamp_ns = stamp_ns
@@ -494,7 +619,11 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             waited = now - self._request_wall
             if now - self._last_resend >= self.cfg["lockstep.resend_period"]:
                 waiting = [s for s in self.slots if not s.answered]
-                if any(s.predicted_ns != self._state_stamp_ns for s in waiting):
+                if self.slots[0].forecast_ns == self._state_stamp_ns:
+                    self.slots[0].forecast_pub.publish(self.slots[0].forecast_bytes)   # lockstep.horizon
+                elif self._publish_forecast(self._state_stamp_ns):
+                    pass     # a forecasting controller has matched since
+                elif any(s.predicted_ns != self._state_stamp_ns for s in waiting):
                     self._publish_prediction(self._state_stamp_ns)   # a strong controller may have matched since
                 else:
                     for s in waiting:

@@ -56,6 +56,12 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "rejected answers in a row to one request (0 = never: keep waiting)", 0, 1_000_000, runtime=True),
     NodeParam("lockstep.resend_period", 0.5, "s", "while waiting, re-publish the pending request "
               "(rail_at_magnets and /clock) this often", 0.01, 3600.0, runtime=True),
+    NodeParam("lockstep.horizon", 10, "", "lockstep: steps H per exchange with a controller that subscribes "
+              "guideway/rail_forecast (vehicle_node with coupling strong): the guideway publishes the exact rail "
+              "forecast of the next H steps with each request and takes the controller's loads of those steps at "
+              "once (vehicle/load_plan); the same steps as H exchanges of one step. 1: one exchange a step "
+              "(rail_prediction). Needs one vehicle, integrator.method exact and one span (else one a step)",
+              1, 20),
     NodeParam("realtime.load_timeout_s", 0.1, "s", "realtime: without new loads for this long the "
               "node applies zero load and warns", 0.001, 3600.0, runtime=True),
     NodeParam("realtime.max_lag_s", 0.5, "s", "realtime: further behind schedule than this, skip ahead "

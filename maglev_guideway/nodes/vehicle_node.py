@@ -23,7 +23,11 @@ the guideway). On the request stamped t_k:
   affine rail (``VehicleModel.strong_step``) and answers with the loads at t_{k+1}, stamped
   t_{k+1}; the guideway then steps with the force it held at t_k and these, linearly in between.
   One exchange per step gives the monolithic solution of the discretised coupled system
-  (``maglev-guideway simulate --vehicle-config``, equal to rounding).
+  (``maglev-guideway simulate --vehicle-config``, equal to rounding). A guideway with
+  ``lockstep.horizon`` H > 1 sends the rail forecast of H steps (``guideway/rail_forecast``)
+  instead of the prediction: the vehicle then solves the H steps one after the other against it
+  (:class:`~maglev_guideway.model.realtime_corrector.ForecastSteps`: the same strong steps) and
+  answers them all with one ``vehicle/load_plan`` (:meth:`VehicleNode._plan_answer`).
 
 The kinematics run on the guideway's sim time from its t = 0: a vehicle that joins a run (a
 replacement controller) is where the vehicle it replaces was; an EMS controller's own state
@@ -133,8 +137,11 @@ class VehicleNode(Node):
         self._forecast_decoder = JointStateDecoder()
         self._last_publish_wall = 0.0        # steady clock of the last loads published
         self._last_loads = b""          # the last answer (CDR), repeated for a re-sent request
+        self._last_pub: Any = None      # and its publisher (vehicle/magnet_loads or vehicle/load_plan)
         self._waiting: JointStateData | None = None          # a request waiting for its prediction
         self._predictions: dict[int, JointStateData] = {}   # stamp (ns) -> prediction, the newest few
+        self._forecasts: dict[int, JointStateData] = {}     # lockstep.horizon: stamp (ns) -> rail forecast
+        self._answer_steps = 1            # steps the last lockstep answer covered (a load plan: several)
         self._loads_encoder = JointStateEncoder()
         self._gaps_encoder = JointStateEncoder()
         self._body_encoder = BodyMotionEncoder()
@@ -149,6 +156,7 @@ class VehicleNode(Node):
         if self.mode == "lockstep" and not self.get_parameter("use_sim_time").value:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.pub_loads = self.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
+        self._last_pub = self.pub_loads
         self.pub_gaps = (self.create_publisher(JointState, topics.GAPS.name, pub_qos(topics.GAPS))
                          if self.model.is_ems else None)
         self.pub_body = (self.create_publisher(JointState, topics.BODY_MOTION.name, pub_qos(topics.BODY_MOTION))
@@ -162,6 +170,11 @@ class VehicleNode(Node):
             self.sub_prediction = self.create_subscription(
                 JointState, topics.RAIL_PREDICTION.name, self._on_prediction, sub_qos(topics.RAIL_PREDICTION),
                 raw=True)
+            # a guideway with lockstep.horizon > 1 sends the forecast of several steps instead, and
+            # takes their loads at once
+            self.sub_forecast = self.create_subscription(JointState, topics.RAIL_FORECAST.name, self._on_forecast,
+                                                         sub_qos(topics.RAIL_FORECAST), raw=True)
+            self.pub_plan = self.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
         self._runtime = {p.name: p for p in NODE_PARAMS if p.runtime}
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -222,6 +235,7 @@ class VehicleNode(Node):
     def _publish(self, stamp_ns: int, position: Any, velocity: Any, force: Any) -> None:
         """Publish the loads (serialized once, kept for a repeat)."""
         self._last_loads = self._loads_encoder.encode(stamp_ns, self.names, position, velocity, force)
+        self._last_pub = self.pub_loads
         self.pub_loads.publish(self._last_loads)
         self._last_publish_wall = time.monotonic()
 
@@ -229,15 +243,25 @@ class VehicleNode(Node):
         """``announce_end``: answer the request of ``stamp_ns`` with no magnets (this vehicle has
         left the guideway, which then stops waiting for it)."""
         self._last_loads = self._loads_encoder.encode(stamp_ns, (), (), (), ())
+        self._last_pub = self.pub_loads
         self.pub_loads.publish(self._last_loads)
 
-    def _publish_vehicle_state(self, stamp_ns: int) -> None:
+    def _vehicle_state_wanted(self) -> tuple[bool, bool]:
+        """(vehicle/body_motion, vehicle/gaps): has a subscriber."""
+        return (self.pub_body is not None and self.pub_body.get_subscription_count() > 0,
+                self.pub_gaps is not None and self.pub_gaps.get_subscription_count() > 0)
+
+    def _publish_vehicle_state(self, stamp_ns: int, wanted: tuple[bool, bool] | None = None) -> None:
         """EMS: publish vehicle/gaps and vehicle/body_motion (each built only while it has a
-        subscriber), stamped ``stamp_ns``. (The summary's gap extremes are the model's, tracked at
-        every substep: :meth:`VehicleModel.status`.)"""
-        if self.pub_body is not None and self.pub_body.get_subscription_count() > 0:
+        subscriber; ``wanted``: :meth:`_vehicle_state_wanted` as checked for a whole load plan),
+        stamped ``stamp_ns``. (The summary's gap extremes are the model's, tracked at every
+        substep: :meth:`VehicleModel.status`.)"""
+        body, gaps = self._vehicle_state_wanted() if wanted is None else wanted
+        if body:
+            assert self.pub_body is not None
             self.pub_body.publish(self._body_encoder.encode(stamp_ns, self.model.body_motion()))
-        if self.pub_gaps is not None and self.pub_gaps.get_subscription_count() > 0:
+        if gaps:
+            assert self.pub_gaps is not None
             tel = self.model.telemetry()
             self.pub_gaps.publish(self._gaps_encoder.encode(stamp_ns, self.names, tel.gap, tel.gap_rate,
                                                             tel.current))
@@ -305,13 +329,13 @@ class VehicleNode(Node):
         t_ns = msg.stamp_ns
         self._last_request_wall = time.monotonic()
         if self._answered_ns is not None and t_ns == self._answered_ns:
-            self.pub_loads.publish(self._last_loads)   # the guideway re-sent its request
+            self._last_pub.publish(self._last_loads)   # the guideway re-sent its request
             self.counters["repeated_requests"] += 1
             return
         strong = self.coupling == "strong" and bool(msg.name) and self._answered_ns is not None \
             and t_ns > self._answered_ns
-        if strong and t_ns not in self._predictions:
-            self._waiting = msg                          # answered when its prediction arrives
+        if strong and t_ns not in self._predictions and t_ns not in self._forecasts:
+            self._waiting = msg                          # answered when its prediction (or forecast) arrives
             return
         r, rdot = self._rail_of(msg)
         t = t_ns / 1e9
@@ -322,24 +346,28 @@ class VehicleNode(Node):
             self.model.advance((t_ns - self._answered_ns) / 1e9, self._prev_r, self._prev_rdot)
             self.counters["steps"] += 1
         if self._answered_ns is not None and t_ns > self._answered_ns:
-            self._request_dt_ns = t_ns - self._answered_ns
+            self._request_dt_ns = (t_ns - self._answered_ns) // self._answer_steps
         if self._run_over(t_ns):
             if self.announce_end:
                 self._publish_leave(t_ns)
             return
         self._run_clock.first()
-        if strong:
+        self._answer_steps = 1
+        if strong and t_ns in self._forecasts:
+            if self._plan_answer(t_ns) is None:
+                return
+        elif strong:
             answer_ns = self._strong_answer(t_ns, r, rdot)
             if answer_ns is None:
                 return
+            self._publish_vehicle_state(answer_ns)
         else:
             loads = self.model.magnet_loads(t, r)
             self._publish(t_ns, loads.position, loads.velocity, loads.force)
-            answer_ns = t_ns
+            self._publish_vehicle_state(t_ns)
         self._run_clock.latest()
         self._answered_ns = t_ns
         self._prev_r, self._prev_rdot = r, rdot
-        self._publish_vehicle_state(answer_ns)
 
     def _start(self, t_ns: int) -> bool:
         """The first request (or one after a reset of the guideway): the model starts at t with
@@ -392,6 +420,53 @@ class VehicleNode(Node):
         self.counters["strong_steps"] += 1
         self._publish(t_ns + dt_ns, loads.position, loads.velocity, loads.force)
         return t_ns + dt_ns
+
+    def _plan_answer(self, t_ns: int) -> int | None:
+        """Lockstep, ``lockstep.horizon`` > 1: solve the steps t_k -> t_{k+1} -> ... -> t_{k+h}
+        against the guideway's rail forecast of t_k, each strongly (the rail of a step from the
+        forecast and the forces already chosen: :meth:`RailForecast.step_prediction`, exact for the
+        linear guideway), and publish their end forces at once (``vehicle/load_plan``). h is the
+        forecast's horizon H, or fewer when the run ends inside it (the plan then stops at the
+        step where a one-step exchange would have stopped). Returns t_{k+h}, or None if the run
+        cannot go on."""
+        dt_ns = self._request_dt_ns
+        dt = dt_ns / 1e9
+        msg = self._forecasts.pop(t_ns)
+        n = len(self.names)
+        t = t_ns / 1e9
+        try:
+            if msg.name != self.names:
+                raise ValueError(f"it names {list(msg.name)[:4]}..., not this vehicle's magnets {list(self.names)[:4]}...")
+            horizon = horizon_of(n, len(msg.position)) or 0        # none: from_vector says why
+            positions = np.array([self.model.magnet_positions(t + h * dt) for h in range(horizon + 1)])
+            forecast = RailForecast.from_vector(msg.position, n, t, dt, positions)
+            forces = np.empty((forecast.horizon, n))
+            steps = 0
+            solve = forecast.steps()
+            wanted = self._vehicle_state_wanted()
+            for h in range(1, forecast.horizon + 1):
+                if h > 1 and (self.model.violation is not None or self._run_over(t_ns + (h - 1) * dt_ns)):
+                    break       # as a one-step exchange: the run ends at t_{k+h-1}
+                forces[h - 1] = self.model.strong_step(dt, *solve.next()).force
+                solve.chose(forces[h - 1])
+                steps = h
+                self.counters["steps"] += 1
+                self.counters["strong_steps"] += 1
+                self._publish_vehicle_state(t_ns + h * dt_ns, wanted)
+        except (WireError, ValueError) as exc:
+            self.failure = f"{topics.RAIL_FORECAST.name} at {t:.6f} s: {exc}"
+        except RuntimeError as exc:          # a strong step did not converge
+            self.failure = f"strong coupling at {t:.6f} s did not converge: {exc}"
+        if self.failure is not None:
+            self.get_logger().error(self.failure + "; ending the run")
+            self.done = True
+            return None
+        self._last_loads = self._loads_encoder.encode(t_ns, self.names, (), (), forces[:steps].ravel())
+        self._last_pub = self.pub_plan
+        self.pub_plan.publish(self._last_loads)
+        self._answer_steps = steps
+        self.counters["plans"] += 1
+        return t_ns + steps * dt_ns
 
     # ------------------------------------------------------------------ realtime
     def _realtime_loop(self, sleep: Callable[[float], bool]) -> None:
@@ -453,10 +528,23 @@ class VehicleNode(Node):
         self._publish_vehicle_state(stamp_ns)
 
     @guarded
+    @guarded
     def _on_forecast(self, data: bytes) -> None:
-        """The newest ``guideway/rail_forecast`` (raw; decoded when a step uses it)."""
+        """Realtime: the newest ``guideway/rail_forecast`` (raw; decoded when a step uses it).
+        Lockstep (a guideway with ``lockstep.horizon`` > 1): kept by stamp; releases a request
+        waiting for it."""
         with self._lock:
-            self._forecast_raw = data
+            if self.mode != "lockstep":
+                self._forecast_raw = data
+                return
+            msg = self._forecast_decoder.decode(data)
+            self._forecasts[msg.stamp_ns] = msg
+            while len(self._forecasts) > 4:
+                del self._forecasts[min(self._forecasts)]
+            waiting = self._waiting
+            if waiting is not None and waiting.stamp_ns == msg.stamp_ns:
+                self._waiting = None
+                self._handle_rail(waiting)
 
     def _newest_forecast(self) -> tuple[RailForecast, int] | None:
         """(the newest rail forecast, its step m on the guideway's grid), decoded once."""

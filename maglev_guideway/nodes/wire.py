@@ -34,6 +34,7 @@ ENCAPSULATION = b"\x00\x01\x00\x00"
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
 
 
 class WireError(ValueError):
@@ -52,6 +53,19 @@ def _pad4(block: bytes) -> bytes:
 def _stamp(stamp_ns: int) -> bytes:
     sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
     return _STAMP.pack(sec, nanosec)
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """The ``header.stamp`` (ns) of the CDR bytes of a message that begins with a
+    ``std_msgs/Header`` (little or big endian, as the encapsulation says).
+
+    Raises:
+        WireError: fewer than the 12 bytes of encapsulation and stamp.
+    """
+    if len(data) < 12:
+        raise WireError(f"{len(data)} bytes cannot hold a header stamp")
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
+    return sec * NS_PER_S + nanosec
 
 
 def encode_clock(stamp_ns: int) -> bytes:

@@ -1,0 +1,77 @@
+"""The lockstep exchange of several steps at once (``lockstep.horizon``; msg_schemas/README.md,
+``guideway/rail_forecast`` and ``vehicle/load_plan``) as a third-party controller meets it: a
+real guideway_node over loopback DDS (a leased domain), the controller played by this test's
+own rclpy node with ordinary JointState messages.
+
+The forecast the guideway sends with a request is exact: the rail it then publishes after
+stepping the plan's forces is the forecast's ``rail_at`` for those forces, to rounding. A plan
+of the wrong length is rejected, named, and the run goes on."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from maglev_guideway import topics
+from maglev_guideway.model.realtime_corrector import RailForecast
+from maglev_guideway.nodes import procs
+
+from rosutil import wait_until
+
+rclpy = pytest.importorskip("rclpy")
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from maglev_guideway.nodes.common import ns_to_stamp, pub_qos, stamp_to_ns, sub_qos  # noqa: E402
+
+DT_NS = 1_000_000      # the shipped integrator.dt, 1 ms
+SPEED = 10.0           # m/s
+
+
+def _msg(stamp_ns: int, names: list[str], position: list[float], velocity: list[float],
+         effort: list[float]) -> JointState:
+    msg = JointState(name=names, position=position, velocity=velocity, effort=effort)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    return msg
+
+
+def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_path) -> None:
+    summary = tmp_path / "gw.json"
+    guideway = ros.start("guideway_node", ["-p", "lockstep.horizon:=3", "-p", f"summary_path:={summary}"])
+    requests = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
+    forecasts = ros.collect(JointState, topics.RAIL_FORECAST.name, sub_qos(topics.RAIL_FORECAST))
+    loads = ros.node.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
+    plans = ros.node.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
+    ros.wait_for_subscribers(loads)
+    ros.wait_for_subscribers(plans)
+    ros.wait_for_publishers(topics.RAIL_FORECAST.name)
+
+    def request(stamp_ns: int) -> JointState:
+        return wait_until(lambda: next((m for m in list(requests) if stamp_to_ns(m.header.stamp) == stamp_ns), None),
+                          30.0, f"the request stamped {stamp_ns} ns")
+
+    request(0)
+    x0 = 6.0
+    loads.publish(_msg(0, ["m"], [x0], [SPEED], [1.0e5]))          # explicit: held over t_0 -> t_1
+    first = request(DT_NS)
+    assert list(first.effort) == [1.0e5]
+    raw = wait_until(lambda: next((m for m in list(forecasts) if stamp_to_ns(m.header.stamp) == DT_NS), None),
+                     30.0, "the rail forecast of t_1 (re-sent with the request if it came before the match)")
+    x1 = x0 + SPEED * DT_NS / 1e9
+    positions = np.array([[x1 + SPEED * h * DT_NS / 1e9] for h in range(4)])
+    forecast = RailForecast.from_vector(np.array(raw.position), 1, DT_NS / 1e9, DT_NS / 1e9, positions)
+    assert forecast.horizon == 3 and list(raw.name) == ["m"]
+
+    plans.publish(_msg(DT_NS, ["m"], [], [], [1.1e5] * 4))          # 4 rows of one magnet > H = 3
+    plan = [1.1e5, 1.2e5]
+    plans.publish(_msg(DT_NS, ["m"], [], [], plan))                 # t_2, t_3
+    after = request(3 * DT_NS)
+    assert list(after.effort) == [1.2e5]
+    r, rate = forecast.rail_at(2, np.array(plan).reshape(2, 1))
+    assert after.position[0] == pytest.approx(r[0], rel=1e-12) and after.velocity[0] == pytest.approx(rate[0], rel=1e-12)
+    assert after.position[0] > 0.0                                    # the load sags the rail
+    assert not any(stamp_to_ns(m.header.stamp) == 2 * DT_NS for m in list(requests))   # inside a plan: no request
+    assert procs.stop(guideway) == 0, ros.log_of(guideway)
+    s = json.loads(summary.read_text())
+    assert s["rejected_by_reason"] == {"plan_length": 1}, s["rejected_by_reason"]
+    assert s["plans"] == 1 and s["plan_steps"] == 2 and s["steps"] == 3
