@@ -248,3 +248,24 @@ def test_forecast_steps_are_the_step_predictions_and_the_guideways_rail() -> Non
     assert steps.done == big
     with pytest.raises(ValueError, match="6 steps are done"):
         steps.next()
+
+
+def test_a_prepared_track_is_the_forecast_built_later() -> None:
+    """prepare_track (the lockstep guideway, while the controller solves a plan) builds the
+    magnet-dependent part of the forecast at the plan's end: the forecast made there uses it
+    (no second build) and is bitwise the one a fresh forecaster builds from the same state."""
+    run = _guideway()
+    forecaster = RailForecaster(run.interface)
+    x, v, f = 12.0 - 1.2 * np.arange(10), np.full(10, 27.78), np.full(10, 26_880.0)
+    forecaster.forecast(x, v, f, 4)
+    later = x
+    for _ in range(4):                                   # where four steps move the magnets
+        run.interface.step_strong(later, v, f, f)
+        later = later + v * run.dt
+    forecaster.prepare_track(later, v, 4)
+    assert forecaster.builds == 2
+    got = forecaster.forecast(later, v, f, 4)
+    assert forecaster.builds == 2 and forecaster.advances == 0
+    want = RailForecaster(run.interface).forecast(later, v, f, 4)
+    for name in ("rail", "rate", "sensitivity", "rate_sensitivity", "position"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name

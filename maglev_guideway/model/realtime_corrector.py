@@ -544,6 +544,16 @@ class RailForecaster:
         if t is not None and self.incremental and t.start + t.horizon >= t.filled and t.speed.any():
             self._refill(t)
 
+    def prepare_track(self, position: ArrayLike, speed: ArrayLike, horizon: int) -> None:
+        """Build now the magnet-dependent part of a coming forecast (its operators and blocks) for
+        magnets at ``position`` (m) moving at ``speed`` (m/s) over ``horizon`` steps: a later
+        :meth:`forecast` for exactly these magnets (the same floats), speeds and horizon only adds
+        the free response. The lockstep guideway calls it after each forecast it publishes, for
+        the magnets at the end of the plan it asked for, while the controller solves that plan."""
+        x = np.ascontiguousarray(position, dtype=float).ravel()
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), x.shape))
+        self._operators(x, v, int(horizon))
+
     # ------------------------------------------------------------------ the forecast
     def forecast(self, position: ArrayLike, speed: ArrayLike, force: ArrayLike, horizon: int) -> RailForecast:
         """The forecast over ``horizon`` steps (H ≥ 1) for magnets at ``position`` (m, centres at

@@ -491,6 +491,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._publish_request()
         self._request_time += time.perf_counter() - self._cb_start
         self._publish_outputs(self._stamp_ns(self.sim.k))
+        self._prepare_next_forecast()
 
     def _plan_steps(self) -> None:
         """The steps of an accepted load plan: t_k -> t_{k+1} -> ... -> t_{k+h}, each a strong step
@@ -520,6 +521,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._publish_request()
         self._request_time += time.perf_counter() - self._cb_start
         self._publish_outputs(self._stamp_ns(self.sim.k))
+        self._prepare_next_forecast()
 
     def _publish_forecast(self, stamp_ns: int) -> bool:
         """Lockstep with ``lockstep.horizon`` H > 1: ``guideway/rail_forecast`` of t_k over H steps
@@ -538,6 +540,19 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         slot.forecast_pub.publish(slot.forecast_bytes)
         slot.forecast_ns, slot.forecast_horizon = stamp_ns, horizon
         return True
+
+    def _prepare_next_forecast(self) -> None:
+        """After a lockstep forecast went out: build the magnet-dependent part of the next one
+        (:meth:`RailForecaster.prepare_track`, for the magnets where the plan's steps will have
+        moved them, the same floats) while the controller solves the plan; the forecast then
+        adds only the free response. A shorter plan (the run ends) builds it afresh."""
+        slot = self.slots[0]
+        if self._forecaster is None or slot.forecast_ns < 0 or slot.forecast_ns != self._state_stamp_ns:
+            return
+        x = slot.current.position
+        for _ in range(slot.forecast_horizon):      # as the plan's steps advance them (MagnetSet.advanced)
+            x = x + slot.current.velocity * self.dt
+        self._forecaster.prepare_track(x, slot.current.velocity, slot.forecast_horizon)
 
     def _publish_request(self) -> None:
         """Publish the rail prediction (lockstep, exact stepper, magnets known, someone
