@@ -5,7 +5,9 @@ own rclpy node with ordinary JointState messages.
 
 The forecast the guideway sends with a request is exact: the rail it then publishes after
 stepping the plan's forces is the forecast's ``rail_at`` for those forces, to rounding. A plan
-of the wrong length is rejected, named, and the run goes on."""
+of the wrong length is rejected, named, and the run goes on. The one-step prediction still goes
+out beside the forecast, and a one-step strong answer is still taken: a controller that answers
+one step at a time keeps working whoever else listens to the forecast."""
 from __future__ import annotations
 
 import json
@@ -40,6 +42,7 @@ def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_
     guideway = ros.start("guideway_node", ["-p", "lockstep.horizon:=3", "-p", f"summary_path:={summary}"])
     requests = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
     forecasts = ros.collect(JointState, topics.RAIL_FORECAST.name, sub_qos(topics.RAIL_FORECAST))
+    predictions = ros.collect(JointState, topics.RAIL_PREDICTION.name, sub_qos(topics.RAIL_PREDICTION))
     loads = ros.node.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
     plans = ros.node.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
     ros.wait_for_subscribers(loads)
@@ -71,7 +74,12 @@ def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_
     assert after.position[0] == pytest.approx(r[0], rel=1e-12) and after.velocity[0] == pytest.approx(rate[0], rel=1e-12)
     assert after.position[0] > 0.0                                    # the load sags the rail
     assert not any(stamp_to_ns(m.header.stamp) == 2 * DT_NS for m in list(requests))   # inside a plan: no request
+    # a one-step strong answer to the prediction of t_3 (published beside the forecast): stamped t_4
+    wait_until(lambda: any(stamp_to_ns(m.header.stamp) == 3 * DT_NS for m in list(predictions)), 30.0,
+               "the rail prediction of t_3")
+    loads.publish(_msg(4 * DT_NS, ["m"], [x0 + 4 * SPEED * DT_NS / 1e9], [SPEED], [1.3e5]))
+    assert list(request(4 * DT_NS).effort) == [1.3e5]
     assert procs.stop(guideway) == 0, ros.log_of(guideway)
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1}, s["rejected_by_reason"]
-    assert s["plans"] == 1 and s["plan_steps"] == 2 and s["steps"] == 3
+    assert s["plans"] == 1 and s["plan_steps"] == 2 and s["strong_steps"] == 3 and s["steps"] == 4

@@ -26,9 +26,10 @@ Modes:
   (throttled); after ``lockstep.timeout_s`` the ``lockstep.timeout_policy`` applies: ``wait``
   keeps waiting, ``hold`` takes one step with the last loads (moved at their speed) per timeout.
   With ``lockstep.horizon`` H > 1 and a controller on ``guideway/rail_forecast`` (one vehicle,
-  exact stepper, one span) the request goes out with the forecast of H steps instead of the
-  one-step prediction, and the answer is a ``vehicle/load_plan`` of up to H steps' forces,
-  stepped (and recorded step by step) before the next request (:meth:`GuidewayNode._plan_steps`).
+  exact stepper, one span) the request goes out with the forecast of H steps (beside the
+  one-step prediction, for its own subscribers), and an answer may be a ``vehicle/load_plan`` of
+  up to H steps' forces, stepped (and recorded step by step) before the next request
+  (:meth:`GuidewayNode._plan_steps`).
 Several vehicles (parameter ``vehicles``, :mod:`.fleet`): the topics above are per vehicle, under
 its namespace (``<ns>/vehicle/magnet_loads``, ``<ns>/guideway/rail_at_magnets``,
 ``<ns>/guideway/rail_prediction``); the guideway steps with the union of their magnets, in
@@ -526,8 +527,9 @@ class GuidewayNode(GuidewayDiagnostics, Node):
     def _publish_forecast(self, stamp_ns: int) -> bool:
         """Lockstep with ``lockstep.horizon`` H > 1: ``guideway/rail_forecast`` of t_k over H steps
         to a controller that subscribes (one vehicle, magnets known); its stamp and horizon are
-        remembered (only then is a ``vehicle/load_plan`` for t_k taken). True if published (the
-        one-step prediction is then not needed)."""
+        remembered (only then is a ``vehicle/load_plan`` for t_k taken). True if published. (The
+        one-step prediction goes out beside it to a subscriber of its own: a controller that
+        answers one step at a time keeps working whoever else listens to the forecast.)"""
         slot = self.slots[0]
         slot.forecast_ns, slot.forecast_bytes, slot.forecast_horizon = -1, b"", 0
         if (self._forecaster is None or self.mode != "lockstep" or not slot.current.names
@@ -558,10 +560,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         """Publish the rail prediction (lockstep, exact stepper, magnets known, someone
         subscribed), then rail_at_magnets stamped t_k (it releases the controller), then /clock (on
         the steps of clock.rate)."""
-        if not self._publish_forecast(self._stamp_ns(self.sim.k)):
-            self._publish_prediction(self._stamp_ns(self.sim.k))
-        else:
-            self.slots[0].predicted_ns, self.slots[0].prediction_bytes = -1, b""
+        self._publish_forecast(self._stamp_ns(self.sim.k))
+        self._publish_prediction(self._stamp_ns(self.sim.k))
         self._publish_state(self._stamp_ns(self.sim.k))
         self._clock_bytes = b""
         if self.pub_clock is not None and self.sim.k % self._clock_every == 0:     # at clock.rate
@@ -636,9 +636,9 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 waiting = [s for s in self.slots if not s.answered]
                 if self.slots[0].forecast_ns == self._state_stamp_ns:
                     self.slots[0].forecast_pub.publish(self.slots[0].forecast_bytes)   # lockstep.horizon
-                elif self._publish_forecast(self._state_stamp_ns):
-                    pass     # a forecasting controller has matched since
-                elif any(s.predicted_ns != self._state_stamp_ns for s in waiting):
+                else:
+                    self._publish_forecast(self._state_stamp_ns)   # a forecasting controller may have matched since
+                if any(s.predicted_ns != self._state_stamp_ns for s in waiting):
                     self._publish_prediction(self._state_stamp_ns)   # a strong controller may have matched since
                 else:
                     for s in waiting:

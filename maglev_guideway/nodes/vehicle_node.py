@@ -25,7 +25,7 @@ the guideway). On the request stamped t_k:
   One exchange per step gives the monolithic solution of the discretised coupled system
   (``maglev-guideway simulate --vehicle-config``, equal to rounding). A guideway with
   ``lockstep.horizon`` H > 1 sends the rail forecast of H steps (``guideway/rail_forecast``)
-  instead of the prediction: the vehicle then solves the H steps one after the other against it
+  besides the prediction: the vehicle then solves the H steps one after the other against it
   (:class:`~maglev_guideway.model.realtime_corrector.ForecastSteps`: the same strong steps) and
   answers them all with one ``vehicle/load_plan`` (:meth:`VehicleNode._plan_answer`).
 
@@ -142,6 +142,7 @@ class VehicleNode(Node):
         self._predictions: dict[int, JointStateData] = {}   # stamp (ns) -> prediction, the newest few
         self._forecasts: dict[int, JointStateData] = {}     # lockstep.horizon: stamp (ns) -> rail forecast
         self._answer_steps = 1            # steps the last lockstep answer covered (a load plan: several)
+        self._forecasting = False         # the guideway sends rail forecasts: answer with load plans
         self._loads_encoder = JointStateEncoder()
         self._gaps_encoder = JointStateEncoder()
         self._body_encoder = BodyMotionEncoder()
@@ -170,8 +171,8 @@ class VehicleNode(Node):
             self.sub_prediction = self.create_subscription(
                 JointState, topics.RAIL_PREDICTION.name, self._on_prediction, sub_qos(topics.RAIL_PREDICTION),
                 raw=True)
-            # a guideway with lockstep.horizon > 1 sends the forecast of several steps instead, and
-            # takes their loads at once
+            # a guideway with lockstep.horizon > 1 sends the forecast of several steps beside the
+            # prediction, and takes their loads at once
             self.sub_forecast = self.create_subscription(JointState, topics.RAIL_FORECAST.name, self._on_forecast,
                                                          sub_qos(topics.RAIL_FORECAST), raw=True)
             self.pub_plan = self.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
@@ -334,8 +335,10 @@ class VehicleNode(Node):
             return
         strong = self.coupling == "strong" and bool(msg.name) and self._answered_ns is not None \
             and t_ns > self._answered_ns
-        if strong and t_ns not in self._predictions and t_ns not in self._forecasts:
-            self._waiting = msg                          # answered when its prediction (or forecast) arrives
+        if strong and t_ns not in self._forecasts and (self._forecasting or t_ns not in self._predictions):
+            # answered when its prediction arrives, or, from a guideway that forecasts, its forecast
+            # (the prediction beside it is for one-step controllers: a plan is the cheaper answer)
+            self._waiting = msg
             return
         r, rdot = self._rail_of(msg)
         t = t_ns / 1e9
@@ -392,6 +395,9 @@ class VehicleNode(Node):
                    if self.model.is_ems else ""))
             self.counters["joined_mid_run"] += 1
         self.model.reset(t, origin=0.0)
+        self._predictions.clear()     # of the run before (the guideway's next ones follow this answer)
+        self._forecasts.clear()
+        self._forecasting = False
         self._passed_ns = None
         self._origin_ns = 0
         return True
@@ -538,6 +544,7 @@ class VehicleNode(Node):
                 self._forecast_raw = data
                 return
             msg = self._forecast_decoder.decode(data)
+            self._forecasting = True
             self._forecasts[msg.stamp_ns] = msg
             while len(self._forecasts) > 4:
                 del self._forecasts[min(self._forecasts)]
@@ -636,8 +643,9 @@ class VehicleNode(Node):
             with self._lock:
                 waiting = self._waiting
             if waiting is not None:
+                awaited = topics.RAIL_FORECAST.name if self._forecasting else topics.RAIL_PREDICTION.name
                 self._log.log(self, "warn", "wait_prediction", (
-                    f"waiting {waited:.1f} s for {topics.RAIL_PREDICTION.name} stamped {waiting.stamp_ns / 1e9:.6f} s "
+                    f"waiting {waited:.1f} s for {awaited} stamped {waiting.stamp_ns / 1e9:.6f} s "
                     "(strong coupling; the guideway publishes it with integrator.method = exact; "
                     "coupling:=explicit does without)"))
                 return
