@@ -242,7 +242,7 @@ def test_forecast_steps_are_the_step_predictions_and_the_guideways_rail() -> Non
         r, rate = run.interface.rail(xs, v)              # the guideway after the forces F_{m+1..m+h-1}
         assert np.max(np.abs(r0 - r)) <= DEFINITIONS_TOL * np.max(np.abs(r))
         assert np.max(np.abs(v0 - rate)) <= DEFINITIONS_TOL * np.max(np.abs(rate))
-        steps.chose(forces[h - 1])
+        steps.choose(forces[h - 1])
         run.interface.step_strong(xs, v, f, forces[h - 1])
         f, xs = forces[h - 1], xs + v * run.dt
     assert steps.done == big

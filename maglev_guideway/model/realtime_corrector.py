@@ -54,6 +54,15 @@ one product with the stacked powers Φ^0..Φ^H and one with a 0/1 selection inst
 dependent matrix-vector products; r̂_{m+h}, ṙ̂_{m+h} are one batched product of the rows with ω.
 Both are the definitions associated differently: equal to them to rounding.
 
+A lockstep exchange of several steps (``lockstep.horizon``): the guideway publishes the forecast
+of t_k with each request; the vehicle solves the steps t_k → … → t_{k+H} one after the other, each
+strongly against r_{k+h}, ṙ_{k+h} above for the forces it has chosen before
+(:class:`ForecastSteps`, which accumulates S_{h,j} (F_{k+j} − F_k) into the rows h ≥ j as each
+force is chosen), and answers with all H forces at once; the guideway steps them (its exact
+first-order-hold step each). The steps are those of H one-step strong exchanges, to rounding.
+While the vehicle solves, the guideway builds the next forecast's magnet-dependent part
+(:meth:`RailForecaster.prepare_track`: the magnets' positions at the plan's end are known).
+
 Loads by stamp (:class:`LoadPlan`): the vehicle runs L steps ahead and sends the force for
 t_{k+L+1}; the guideway steps t_k → t_{k+1} with the force varying linearly from the one it
 applied at t_k to the loads stamped t_{k+1} (first-order hold, as the strong step), or, if those
@@ -267,7 +276,7 @@ class ForecastSteps:
             time=f.time + (h - 1) * f.dt, dt=f.dt, position=f.position[h], force=np.array(self._held),
             deflection=self._rail[h] + s @ d, rate=self._rate[h] + sv @ d, sensitivity=s, rate_sensitivity=sv)
 
-    def chose(self, force: ArrayLike) -> None:
+    def choose(self, force: ArrayLike) -> None:
         """F_{m+h} (N) of the step h just solved: the rows h .. H take it in."""
         f = self.forecast
         j = self.done + 1

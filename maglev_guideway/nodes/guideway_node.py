@@ -298,10 +298,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         return ""
 
     # ------------------------------------------------------------------ input
-    def _reject(self, reason: str, text: str, stamp_ns: int) -> None:
+    def _reject(self, reason: str, text: str, stamp_ns: int, topic: str = topics.MAGNET_LOADS.name) -> None:
         self.counters["rejected"] += 1
         self.counters[f"rejected.{reason}"] += 1
-        self._log.log(self, "warn", reason, f"rejected {topics.MAGNET_LOADS.name} stamped {stamp_ns / 1e9:.6f} s: "
+        self._log.log(self, "warn", reason, f"rejected {topic} stamped {stamp_ns / 1e9:.6f} s: "
                       f"{reason}: {text}; state untouched")
         if self.mode != "lockstep":
             return
@@ -401,6 +401,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         stepped (:meth:`_plan_steps`)."""
         msg = self._plan_decoder.decode(data)
         stamp_ns = msg.stamp_ns
+        plan = topics.LOAD_PLAN.name
         with self._lock:
             now_ns = self._t_ns(self.sim.k)
             if stamp_ns < now_ns or (stamp_ns == now_ns and slot.answered):
@@ -409,27 +410,27 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             if stamp_ns != slot.forecast_ns:
                 self._reject("stamp_ahead", f"a {topics.LOAD_PLAN.name} answers the {topics.RAIL_FORECAST.name} "
                              f"of the pending request, stamped {now_ns / 1e9:.6f} s"
-                             + ("" if slot.forecast_ns == now_ns else " (none was published for it)"), stamp_ns)
+                             + ("" if slot.forecast_ns == now_ns else " (none was published for it)"), stamp_ns, plan)
                 return
             names, n = slot.current.names, slot.current.count
             if msg.name != names:
                 self._reject("names_mismatch", f"a load plan must name the magnets of the request {list(names)} "
-                             f"in their order, not {list(msg.name)}", stamp_ns)
+                             f"in their order, not {list(msg.name)}", stamp_ns, plan)
                 return
             forces = np.asarray(msg.effort, dtype=float)
             rows = forces.size // n if n else 0
             if not (forces.size == rows * n and 1 <= rows <= slot.forecast_horizon):
                 self._reject("plan_length", f"effort has {forces.size} values; allowed: h x {n} (a row of the "
                              f"{n} magnets' forces per step) with 1 <= h <= {slot.forecast_horizon}, the "
-                             "forecast's horizon", stamp_ns)
+                             "forecast's horizon", stamp_ns, plan)
                 return
             if not np.all(np.isfinite(forces)):
-                self._reject("non_finite", "effort has NaN or inf", stamp_ns)
+                self._reject("non_finite", "effort has NaN or inf", stamp_ns, plan)
                 return
             largest = float(np.abs(forces).max())
             if largest > self.limits.max_force:
                 self._reject("force_limit", f"|effort| = {largest:g} N > limits.max_force = "
-                             f"{self.limits.max_force:g} N", stamp_ns)
+                             f"{self.limits.max_force:g} N", stamp_ns, plan)
                 return
             slot.gate.accepted(stamp_ns)
             slot.plan = forces.reshape(rows, n)
@@ -557,9 +558,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._forecaster.prepare_track(x, slot.current.velocity, slot.forecast_horizon)
 
     def _publish_request(self) -> None:
-        """Publish the rail prediction (lockstep, exact stepper, magnets known, someone
-        subscribed), then rail_at_magnets stamped t_k (it releases the controller), then /clock (on
-        the steps of clock.rate)."""
+        """Publish the rail forecast (``lockstep.horizon`` > 1, someone subscribed) and the rail
+        prediction (lockstep, exact stepper, magnets known, someone subscribed), then
+        rail_at_magnets stamped t_k (it releases the controller), then /clock (on the steps of
+        clock.rate)."""
         self._publish_forecast(self._stamp_ns(self.sim.k))
         self._publish_prediction(self._stamp_ns(self.sim.k))
         self._publish_state(self._stamp_ns(self.sim.k))

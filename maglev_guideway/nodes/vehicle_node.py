@@ -430,8 +430,9 @@ class VehicleNode(Node):
     def _plan_answer(self, t_ns: int) -> int | None:
         """Lockstep, ``lockstep.horizon`` > 1: solve the steps t_k -> t_{k+1} -> ... -> t_{k+h}
         against the guideway's rail forecast of t_k, each strongly (the rail of a step from the
-        forecast and the forces already chosen: :meth:`RailForecast.step_prediction`, exact for the
-        linear guideway), and publish their end forces at once (``vehicle/load_plan``). h is the
+        forecast and the forces already chosen:
+        :class:`~maglev_guideway.model.realtime_corrector.ForecastSteps`, exact for the linear
+        guideway), and publish their end forces at once (``vehicle/load_plan``). h is the
         forecast's horizon H, or fewer when the run ends inside it (the plan then stops at the
         step where a one-step exchange would have stopped). Returns t_{k+h}, or None if the run
         cannot go on."""
@@ -454,7 +455,7 @@ class VehicleNode(Node):
                 if h > 1 and (self.model.violation is not None or self._run_over(t_ns + (h - 1) * dt_ns)):
                     break       # as a one-step exchange: the run ends at t_{k+h-1}
                 forces[h - 1] = self.model.strong_step(dt, *solve.next()).force
-                solve.chose(forces[h - 1])
+                solve.choose(forces[h - 1])
                 steps = h
                 self.counters["steps"] += 1
                 self.counters["strong_steps"] += 1
@@ -533,7 +534,6 @@ class VehicleNode(Node):
         self._prev_r, self._prev_rdot = r, rdot
         self._publish_vehicle_state(stamp_ns)
 
-    @guarded
     @guarded
     def _on_forecast(self, data: bytes) -> None:
         """Realtime: the newest ``guideway/rail_forecast`` (raw; decoded when a step uses it).
