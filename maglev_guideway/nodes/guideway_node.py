@@ -190,11 +190,11 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             slot.forecast_pub = self.create_publisher(JointState, slot.topic(topics.RAIL_FORECAST.name),
                                                       pub_qos(topics.RAIL_FORECAST))
             slot.subscription = self.create_subscription(
-                JointState, slot.topic(topics.MAGNET_LOADS.name), functools.partial(self._on_loads, slot),
+                JointState, slot.topic(topics.MAGNET_LOADS.name), functools.partial(self._on_answer, self._handle_loads, slot),
                 sub_qos(topics.MAGNET_LOADS), raw=True)
             if self.mode == "lockstep" and self._forecaster is not None:
                 slot.plan_subscription = self.create_subscription(
-                    JointState, slot.topic(topics.LOAD_PLAN.name), functools.partial(self._on_plan, slot),
+                    JointState, slot.topic(topics.LOAD_PLAN.name), functools.partial(self._on_answer, self._handle_plan, slot),
                     sub_qos(topics.LOAD_PLAN), raw=True)
         self.pub_probes = publisher(JointState, topics.PROBES)
         self.pub_cloud = publisher(PointCloud2, topics.PROFILE)
@@ -324,9 +324,11 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self.recorder.write(topic, data, header_stamp_ns(data))
 
     @guarded
-    def _on_loads(self, slot: VehicleSlot, data: bytes) -> None:
+    def _on_answer(self, handle: Callable[[VehicleSlot, bytes], None], slot: VehicleSlot, data: bytes) -> None:
+        """A vehicle's answer (the raw bytes of ``vehicle/magnet_loads`` or ``vehicle/load_plan``)
+        to ``handle``, timed (the summary's ``loads_callback_us``)."""
         t0 = time.perf_counter()
-        self._handle_loads(slot, data)
+        handle(slot, data)
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
 
@@ -386,13 +388,6 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 slot.left = True     # several vehicles: an empty answer says this one has finished its run
             if not self.paused and all(s.answered for s in self.slots):
                 self._lockstep_step()
-
-    @guarded
-    def _on_plan(self, slot: VehicleSlot, data: bytes) -> None:
-        t0 = time.perf_counter()
-        self._handle_plan(slot, data)
-        self._cb_time += time.perf_counter() - t0
-        self._cb_count += 1
 
     def _handle_plan(self, slot: VehicleSlot, data: bytes) -> None:
         """One ``vehicle/load_plan`` (lockstep, ``lockstep.horizon`` > 1): the answer to the rail

@@ -267,6 +267,12 @@ class VehicleNode(Node):
             self.pub_gaps.publish(self._gaps_encoder.encode(stamp_ns, self.names, tel.gap, tel.gap_rate,
                                                             tel.current))
 
+    def _fail(self, failure: str) -> None:
+        """End the run: it cannot go on (``failure`` says why; exit status 2, in the summary)."""
+        self.failure = failure
+        self.get_logger().error(failure + "; ending the run")
+        self.done = True
+
     def _run_over(self, stamp_ns: int) -> bool:
         """End of the run at ``stamp_ns`` (sim ns): levitation lost, ``duration`` elapsed, or
         ``after_end_s`` after the reference passed end_position. Sets :attr:`done` and says why."""
@@ -415,13 +421,9 @@ class VehicleNode(Node):
                                            self.model.magnet_positions(t_ns / 1e9 + dt))
             loads = self.model.strong_step(dt, r, rdot, prediction)
         except (WireError, ValueError) as exc:
-            self.failure = f"strong coupling at {t_ns / 1e9:.6f} s: {exc}"
+            return self._fail(f"strong coupling at {t_ns / 1e9:.6f} s: {exc}")
         except RuntimeError as exc:          # the strong step did not converge
-            self.failure = f"strong coupling at {t_ns / 1e9:.6f} s did not converge: {exc}"
-        if self.failure is not None:
-            self.get_logger().error(self.failure + "; ending the run")
-            self.done = True
-            return None
+            return self._fail(f"strong coupling at {t_ns / 1e9:.6f} s did not converge: {exc}")
         self.counters["steps"] += 1
         self.counters["strong_steps"] += 1
         self._publish(t_ns + dt_ns, loads.position, loads.velocity, loads.force)
@@ -461,13 +463,9 @@ class VehicleNode(Node):
                 self.counters["strong_steps"] += 1
                 self._publish_vehicle_state(t_ns + h * dt_ns, wanted)
         except (WireError, ValueError) as exc:
-            self.failure = f"{topics.RAIL_FORECAST.name} at {t:.6f} s: {exc}"
+            return self._fail(f"{topics.RAIL_FORECAST.name} at {t:.6f} s: {exc}")
         except RuntimeError as exc:          # a strong step did not converge
-            self.failure = f"strong coupling at {t:.6f} s did not converge: {exc}"
-        if self.failure is not None:
-            self.get_logger().error(self.failure + "; ending the run")
-            self.done = True
-            return None
+            return self._fail(f"strong coupling at {t:.6f} s did not converge: {exc}")
         self._last_loads = self._loads_encoder.encode(t_ns, self.names, (), (), forces[:steps].ravel())
         self._last_pub = self.pub_plan
         self.pub_plan.publish(self._last_loads)
@@ -509,10 +507,7 @@ class VehicleNode(Node):
                     else:
                         self._realtime_step(k)
                 except Exception as exc:  # noqa: BLE001 - reported, and the run ends on it
-                    self.failure = f"realtime step {k} failed: {type(exc).__name__}: {exc}"
-                    self.get_logger().error(self.failure + "; ending the run")
-                    self.done = True
-                    return
+                    return self._fail(f"realtime step {k} failed: {type(exc).__name__}: {exc}")
             k += 1
             if self.schedule.wait(k - 1, sleep) is None:
                 return
@@ -607,10 +602,7 @@ class VehicleNode(Node):
         try:
             loads = self._predictor.advance(self.model, forecast, m, target)
         except RuntimeError as exc:               # the strong step did not converge
-            self.failure = f"realtime strong coupling at {self.model.time:.6f} s did not converge: {exc}"
-            self.get_logger().error(self.failure + "; ending the run")
-            self.done = True
-            return
+            return self._fail(f"realtime strong coupling at {self.model.time:.6f} s did not converge: {exc}")
         self.counters["steps"] = round(self.model.time / self.dt)
         self.counters["late_forecasts"] = self._predictor.late_forecasts
         if loads is not None:
