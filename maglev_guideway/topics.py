@@ -96,8 +96,9 @@ RAIL_FORECAST = Topic(
     "one is never worth a resend: best effort, keep last 1; lockstep: a lost one is sent again with the "
     "request it completes (lockstep.resend_period)",
     recordable=False, recorded_by_default=False,
-    description="the rail under the magnets over the next realtime.forecast_horizon steps for any "
-                "forces: free response and Markov blocks (model/realtime_corrector.py), one float64 "
+    description="the rail under the magnets over the next realtime.forecast_horizon steps (lockstep: "
+                "lockstep.horizon) for any forces: free response and Markov blocks "
+                "(model/realtime_corrector.py), one float64 "
                 "vector in position")
 
 PROBES = Topic(

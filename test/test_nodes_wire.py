@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from maglev_guideway.bag import get_definition
 from maglev_guideway.bag.cdr import CdrCleaner
 from maglev_guideway.nodes.wire import (JointStateDecoder, JointStateEncoder, WireError, decode_joint_state,
-                                        encode_clock)
+                                        encode_clock, header_stamp_ns)
 
 JS = "sensor_msgs/msg/JointState"
 CLEAN_JS = CdrCleaner(JS, get_definition(JS).text).clean
@@ -90,6 +90,10 @@ def test_other_encapsulations_go_through_rclpy():
                + be(">I", 1) + b"\x00" * 4 + be(">d", -3.5))
     decoded = JointStateDecoder().decode(b"\x00\x00\x00\x00" + payload)
     assert (decoded.stamp_ns, decoded.frame_id, decoded.name) == (3_000_000_042, "f", ("a",))
+    assert header_stamp_ns(b"\x00\x00\x00\x00" + payload) == 3_000_000_042      # the recorder's stamp of raw bytes
+    assert header_stamp_ns(JointStateEncoder().encode(7_000_000_005, ["a"], [1.0], [], [])) == 7_000_000_005
+    with pytest.raises(WireError, match="header stamp"):
+        header_stamp_ns(b"\x00\x01\x00\x00\x01")
     assert (decoded.position.tolist(), decoded.velocity.tolist(), decoded.effort.tolist()) == ([1.5], [2.5], [-3.5])
     with pytest.raises(WireError):
         decode_joint_state(b"\x00\x01\x00\x00\x01")
