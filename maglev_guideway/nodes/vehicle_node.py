@@ -313,13 +313,18 @@ class VehicleNode(Node):
         """A rail prediction (strong coupling): kept by stamp; releases a request waiting for it."""
         msg = self._prediction_decoder.decode(data)
         with self._lock:
-            self._predictions[msg.stamp_ns] = msg
-            while len(self._predictions) > 4:
-                del self._predictions[min(self._predictions)]
-            waiting = self._waiting
-            if waiting is not None and waiting.stamp_ns == msg.stamp_ns:
-                self._waiting = None
-                self._handle_rail(waiting)
+            self._keep(self._predictions, msg)
+
+    def _keep(self, kept: dict[int, JointStateData], msg: JointStateData) -> None:
+        """Keep ``msg`` (a rail prediction or forecast) by its stamp in ``kept`` (the newest four)
+        and answer the request waiting for it, if any (the caller holds the lock)."""
+        kept[msg.stamp_ns] = msg
+        while len(kept) > 4:
+            del kept[min(kept)]
+        waiting = self._waiting
+        if waiting is not None and waiting.stamp_ns == msg.stamp_ns:
+            self._waiting = None
+            self._handle_rail(waiting)
 
     def _handle_rail(self, msg: JointStateData) -> None:
         """A ``guideway/rail_at_magnets`` message (lockstep: the request for the loads at its stamp)."""
@@ -538,15 +543,8 @@ class VehicleNode(Node):
             if self.mode != "lockstep":
                 self._forecast_raw = data
                 return
-            msg = self._forecast_decoder.decode(data)
             self._forecasting = True
-            self._forecasts[msg.stamp_ns] = msg
-            while len(self._forecasts) > 4:
-                del self._forecasts[min(self._forecasts)]
-            waiting = self._waiting
-            if waiting is not None and waiting.stamp_ns == msg.stamp_ns:
-                self._waiting = None
-                self._handle_rail(waiting)
+            self._keep(self._forecasts, self._forecast_decoder.decode(data))
 
     def _newest_forecast(self) -> tuple[RailForecast, int] | None:
         """(the newest rail forecast, its step m on the guideway's grid), decoded once."""
