@@ -9,7 +9,7 @@ import pytest
 from maglev_guideway.config import load_yaml
 from maglev_guideway.model import GuidewayParameters, load_config, run_steps, simulate, to_flat
 from maglev_guideway.model.parameters import default_config_path, read_parameter_file
-from maglev_guideway.nodes.guideway_core import GuidewaySim, Limits, MagnetSet, validate_loads
+from maglev_guideway.nodes.guideway_core import GuidewaySim, Limits, MagnetSet, validate_loads, validate_plan
 
 L = Limits()
 
@@ -28,6 +28,24 @@ L = Limits()
 def test_bad_loads_are_rejected_with_a_reason(names, pos, vel, eff, reason):
     magnets, got, text = validate_loads(names, pos, vel, eff, L)
     assert magnets is None and got == reason and text
+
+
+@pytest.mark.parametrize("names,effort,reason,names_it", [
+    (["b", "a"], [1.0, 2.0], "names_mismatch", "['a', 'b']"),
+    (["a", "b"], [1.0, 2.0, 3.0], "plan_length", "h x 2"),
+    (["a", "b"], [1.0] * 8, "plan_length", "1 <= h <= 3"),          # 4 rows > the forecast's 3
+    (["a", "b"], [], "plan_length", "0 values"),
+    (["a", "b"], [1.0, 2.0, math.nan, 1.0], "non_finite", "effort[2]"),
+    (["a", "b"], [1.0, 2.0, 1.0, -2e7], "force_limit", "|effort[3]| = 2e+07 N > limits.max_force"),
+])
+def test_bad_load_plans_are_rejected_with_a_reason(names, effort, reason, names_it):
+    forces, got, text = validate_plan(names, effort, ("a", "b"), 3, L)
+    assert forces is None and got == reason and names_it in text, text
+
+
+def test_a_good_load_plan_is_its_rows_of_forces():
+    forces, reason, _ = validate_plan(("a", "b"), [1.0, 2.0, 3.0, 4.0], ("a", "b"), 3, L)
+    assert reason == "" and forces.tolist() == [[1.0, 2.0], [3.0, 4.0]]
 
 
 def test_good_loads_and_no_load_are_accepted():

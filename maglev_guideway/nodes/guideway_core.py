@@ -108,6 +108,30 @@ def validate_loads(names: Sequence[str], position: Sequence[float], velocity: Se
     return MagnetSet(tuple(names), x, v, f), "", ""
 
 
+def validate_plan(names: Sequence[str], effort: Sequence[float], request: Sequence[str], horizon: int,
+                  limits: Limits) -> tuple[FloatArray | None, str, str]:
+    """Check one ``vehicle/load_plan`` answering a request for the magnets ``request`` with a
+    forecast of ``horizon`` steps (its stamp is the node's to check).
+
+    Returns:
+        ``(forces, "", "")`` when valid, ``forces`` (h, n) N: row j − 1 the magnets' forces at
+        t_{k+j}; else ``(None, reason, text)`` with ``reason`` one of :data:`REJECT_REASONS`.
+    """
+    n = len(request)
+    if tuple(names) != tuple(request):
+        return None, "names_mismatch", (f"a load plan must name the magnets of the request {list(request)} in "
+                                        f"their order, not {list(names)}")
+    f = np.asarray(effort, dtype=float)
+    rows = f.size // n if n else 0
+    if not (f.size == rows * n and 1 <= rows <= horizon):
+        return None, "plan_length", (f"effort has {f.size} values; allowed: h x {n} (a row of the {n} magnets' "
+                                     f"forces per step) with 1 <= h <= {horizon}, the forecast's horizon")
+    if not (np.isfinite(f).all() and float(np.abs(f).max()) <= limits.max_force):
+        zero = np.zeros_like(f)           # the effort row of the loads' own check (no positions, speeds)
+        return (None, *_out_of_range(np.array((zero, zero, f)), limits))
+    return f.reshape(rows, n), "", ""
+
+
 def _out_of_range(data: FloatArray, limits: Limits) -> tuple[str, str]:
     """(reason, text) for loads (rows position, velocity, effort) that are not finite or beyond a limit."""
     if not np.isfinite(data).all():

@@ -78,7 +78,7 @@ from .common import (RunClock, ThrottledLog, deliverable_publishers, guarded, ns
                      seconds_to_ns, sub_qos)
 from ..model.realtime_corrector import LoadPlan, RailForecaster
 from .fleet import VehicleSlot, check_vehicles, join, prediction_subset, slices, split
-from .guideway_core import NO_MAGNETS, GuidewaySim, Limits, MagnetSet, ProbePeaks, validate_loads
+from .guideway_core import NO_MAGNETS, GuidewaySim, Limits, MagnetSet, ProbePeaks, validate_loads, validate_plan
 from .guideway_diagnostics import GuidewayDiagnostics
 from .guideway_params import ALL_PARAMS, NODE_NAME, NODE_PARAMS, RUNTIME
 from .params import declare, model_params
@@ -407,28 +407,13 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                              f"of the pending request, stamped {now_ns / 1e9:.6f} s"
                              + ("" if slot.forecast_ns == now_ns else " (none was published for it)"), stamp_ns, plan)
                 return
-            names, n = slot.current.names, slot.current.count
-            if msg.name != names:
-                self._reject("names_mismatch", f"a load plan must name the magnets of the request {list(names)} "
-                             f"in their order, not {list(msg.name)}", stamp_ns, plan)
-                return
-            forces = np.asarray(msg.effort, dtype=float)
-            rows = forces.size // n if n else 0
-            if not (forces.size == rows * n and 1 <= rows <= slot.forecast_horizon):
-                self._reject("plan_length", f"effort has {forces.size} values; allowed: h x {n} (a row of the "
-                             f"{n} magnets' forces per step) with 1 <= h <= {slot.forecast_horizon}, the "
-                             "forecast's horizon", stamp_ns, plan)
-                return
-            if not np.all(np.isfinite(forces)):
-                self._reject("non_finite", "effort has NaN or inf", stamp_ns, plan)
-                return
-            largest = float(np.abs(forces).max())
-            if largest > self.limits.max_force:
-                self._reject("force_limit", f"|effort| = {largest:g} N > limits.max_force = "
-                             f"{self.limits.max_force:g} N", stamp_ns, plan)
+            forces, reason, text = validate_plan(msg.name, msg.effort, slot.current.names, slot.forecast_horizon,
+                                                 self.limits)
+            if forces is None:
+                self._reject(reason, text, stamp_ns, plan)
                 return
             slot.gate.accepted(stamp_ns)
-            slot.plan = forces.reshape(rows, n)
+            slot.plan = forces
             slot.last_loads_wall = time.monotonic()
             self.counters["accepted"] += 1
             self.counters["plans"] += 1
@@ -480,15 +465,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self._record_union_loads(*((parts, self._t_ns(self.sim.k)) if strong else (start, self._t_ns(self.sim.k - 1))))
         for s, part in zip(self.slots, parts):
             s.current = part
-        self._run_clock.latest()
         self.counters["steps"] += 1
-        self._rejected_in_a_row = 0
         if held:
             self.counters["held_steps"] += 1
-        self._publish_request()
-        self._request_time += time.perf_counter() - self._cb_start
-        self._publish_outputs(self._stamp_ns(self.sim.k))
-        self._prepare_next_forecast()
+        self._next_request()
 
     def _plan_steps(self) -> None:
         """The steps of an accepted load plan: t_k -> t_{k+1} -> ... -> t_{k+h}, each a strong step
@@ -513,6 +493,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                     self._publish_state(self._stamp_ns(self.sim.k), publish=False)
                 self._publish_outputs(self._stamp_ns(self.sim.k))
         slot.held = (slot.current, self._t_ns(self.sim.k))     # lockstep.timeout_policy hold: the plan's last
+        self._next_request()
+
+    def _next_request(self) -> None:
+        """After a lockstep step (or a plan's last): the run's clock, the next request (its forecast
+        and prediction first), then the step's recording and outputs, then the next forecast's
+        preparation while the controller works."""
         self._run_clock.latest()
         self._rejected_in_a_row = 0
         self._publish_request()
