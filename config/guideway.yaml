@@ -92,7 +92,8 @@
       load_timeout_s: 0.1          # s, runtime; no loads for this long: zero load + warning
       max_lag_s: 0.5               # s, runtime; further behind schedule: skip ahead (counted) instead of catching up
       stamp_tolerance_s: 0.05      # s, runtime; loads stamped further ahead of the guideway's clock: rejected (stamp_ahead)
-      forecast_horizon: 5          # steps of guideway/rail_forecast (for a controller that subscribes: lead + delay + 1)
+      forecast_horizon: 8          # steps of guideway/rail_forecast (for a controller that subscribes: lead + delay + every)
+      forecast_every: 4            # steps between two forecasts (1 .. forecast_horizon); the controller reads the newest
     limits:                        # runtime; loads beyond these are rejected (counted in /diagnostics)
       max_force: 1.0e7             # N per magnet, |effort|
       max_speed: 500.0             # m/s, |velocity| (the paper's sweeps reach 1500 km/h = 417 m/s)

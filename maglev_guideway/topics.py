@@ -89,7 +89,7 @@ RAIL_PREDICTION = Topic(
 
 RAIL_FORECAST = Topic(
     "guideway/rail_forecast", "sensor_msgs/msg/JointState", "guideway",
-    "once per realtime step, after rail_at_magnets, while subscribed (realtime); once per exchange, "
+    "every realtime.forecast_every steps, after rail_at_magnets, while subscribed (realtime); once per exchange, "
     "before rail_at_magnets (lockstep with lockstep.horizon > 1)",
     QosProfile(history="keep_last", depth=1, reliability="best_effort", durability="volatile"),
     "realtime: only the newest forecast is of use (an older one still covers its horizon), so a lost "

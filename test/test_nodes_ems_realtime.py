@@ -164,6 +164,8 @@ def test_realtime_ems_couples_strongly_on_the_rail_forecast(ros, tmp_path):
     gw, veh = run_realtime_ems(ros, tmp_path, ("-p", "duration:=0.3"))
     assert veh["coupling"] == "strong" and veh["steps"] > 0, veh
     assert gw["strong_steps"] > 0 and gw["rejected"] == 0, gw
+    # a forecast every realtime.forecast_every = 4 steps (the first as soon as the magnets are known)
+    assert 0 < gw["forecasts"] <= gw["strong_steps"] // 4 + 2, gw
 
 
 @pytest.mark.timing

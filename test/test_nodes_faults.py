@@ -48,6 +48,13 @@ def test_off_span_probe_is_refused_at_start(ros_env) -> None:
     assert out.returncode == 2 and "probes.positions" in out.stderr and "not on the guideway" in out.stderr
 
 
+def test_a_forecast_that_cannot_reach_the_next_is_refused_at_start(ros_env) -> None:
+    out = subprocess.run([*NODE, "--ros-args", "-p", "mode:=realtime", "-p", "realtime.forecast_horizon:=3",
+                          "-p", "realtime.forecast_every:=4"], capture_output=True, text=True, timeout=60, env=ros_env)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "realtime.forecast_every = 4 > realtime.forecast_horizon = 3" in out.stderr
+
+
 def test_vehicle_parameters_are_read_only_with_units_and_the_runtime_one_applies(ros) -> None:
     ros.start("vehicle_node", ["--params-file", str(CONFIG / "vehicle_ems.yaml")])
     req = DescribeParameters.Request(names=["speed", "ems.magnet.mass", "wait_warn_s"])

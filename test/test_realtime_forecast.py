@@ -79,15 +79,18 @@ def _definitions(run: CoupledRun, reference: InterfaceJacobian, x: np.ndarray, v
                         rate_sensitivity=sv, position=xs)
 
 
-@pytest.mark.parametrize(("big", "ahead", "irregularity", "prepare"),
-                         [(5, 8, False, False), (5, 8, False, True), (1, 3, True, False), (3, 1, True, True)])
+@pytest.mark.parametrize(("big", "ahead", "irregularity", "prepare", "every"),
+                         [(5, 8, False, False, 1), (5, 8, False, True, 1), (1, 3, True, False, 1), (3, 1, True, True, 1),
+                          (8, 8, False, True, 4), (7, 3, True, False, 3), (4, 8, False, True, 4)])
 def test_incremental_equals_the_full_build_over_a_moving_run(big: int, ahead: int, irregularity: bool,
-                                                             prepare: bool) -> None:
+                                                             prepare: bool, every: int) -> None:
     """300 steps of the car's ten magnets from the end of the span (the front footprint crosses
     x = L at step ≈ 18 and six magnets leave the span), the guideway stepped under random forces;
     at step 150 the speed drops (a full build), from then on the magnets are placed as x_c + v·k dt
     instead of advanced as x + v·dt (equal to rounding: the compared path). ``prepare``: the far
-    ends evaluated after each forecast (RailForecaster.prepare) instead of inside it."""
+    ends evaluated after each forecast (RailForecaster.prepare) instead of inside it. ``every``: a
+    forecast every that many steps (realtime.forecast_every: the track advances by several steps
+    at once)."""
     run = _guideway(*(("irregularity.type=harmonic",) if irregularity else ()))
     assert (run.interface.irregularity is not None) is irregularity
     span = run.guideway.span_length
@@ -103,28 +106,33 @@ def test_incremental_equals_the_full_build_over_a_moving_run(big: int, ahead: in
     kept: tuple[RailForecast, dict[str, np.ndarray]] | None = None
     steps, change = 300, 150
     x_c = None
+    calls = 0
     for k in range(steps):
         if k == change:
             v = np.full(n, 25.0)
             x_c, k_c = x.copy(), k
-        got = incremental.forecast(x, v, f, big)
-        ref = full.forecast(x, v, f, big)
-        if prepare:
-            incremental.prepare()
-            full.prepare()                                   # not incremental: nothing to do
-        for name, value in _differences(got, ref).items():
-            worst[name] = max(worst.get(name, 0.0), value)
-        if k == 20:
-            kept = (got, {name: np.array(getattr(got, name)) for name in ("rail", "sensitivity", "position")})
+        if k % every == 0:
+            got = incremental.forecast(x, v, f, big)
+            ref = full.forecast(x, v, f, big)
+            calls += 1
+            if prepare:
+                incremental.prepare(every)
+                full.prepare(every)                          # not incremental: nothing to do
+            for name, value in _differences(got, ref).items():
+                worst[name] = max(worst.get(name, 0.0), value)
+            if kept is None and k >= 20:
+                kept = (got, {name: np.array(getattr(got, name)) for name in ("rail", "sensitivity", "position")})
         f_next = static + 2000.0 * rng.standard_normal(n)
         run.interface.step_strong(x, v, f, f_next)
         f = f_next
         x = x + v * run.dt if x_c is None else x_c + v * ((k + 1 - k_c) * run.dt)
     assert worst["position"] <= 1e-12, worst
     assert max(worst[name] for name in ("rail", "rate", "sensitivity", "rate_sensitivity")) <= INCREMENTAL_TOL, worst
-    # the run did what it is for: the full builds were the first call and the change of speed
-    assert (incremental.builds, incremental.advances) == (2, steps - 2)
-    assert full.builds == steps and full.advances == 0
+    # the run did what it is for: the full builds were the first call and the first after the
+    # change of speed; every other call advanced the track by ``every`` steps
+    jumps = every if every <= ahead else 0
+    assert (incremental.builds, incremental.advances) == ((2, (calls - 2) * every) if jumps else (calls, 0))
+    assert full.builds == calls and full.advances == 0
     assert np.sum(x - 0.6 > span) >= 6 and np.any(x + 0.6 < span)
     # a forecast kept from an earlier step is not touched by the later ones
     assert kept is not None
@@ -175,9 +183,12 @@ def test_standing_car_jump_and_arguments() -> None:
     again = forecaster.forecast(x, moving, f, 3)                    # the same magnets: still their window
     assert np.array_equal(again.rail, first.rail) and np.array_equal(again.rate, first.rate)
     assert again.sensitivity is first.sensitivity or np.shares_memory(again.sensitivity, first.sensitivity)
-    forecaster.forecast(x + 2.0 * moving * run.dt, moving, f, 3)      # a jump of two steps: built
-    forecaster.forecast(x + 3.0 * moving * run.dt, moving, f, 2)      # another horizon: built
-    assert forecaster.builds == 4 and forecaster.advances == 0
+    forecaster.forecast(x + 2.0 * moving * run.dt, moving, f, 3)      # two steps on: advanced by two
+    assert forecaster.builds == 2 and forecaster.advances == 2
+    forecaster.forecast(x + 6.0 * moving * run.dt, moving, f, 3)      # four steps on, beyond H = 3: built
+    forecaster.forecast(x + 7.5 * moving * run.dt, moving, f, 3)      # off the step grid: built
+    forecaster.forecast(x + 8.5 * moving * run.dt, moving, f, 2)      # another horizon: built
+    assert forecaster.builds == 5 and forecaster.advances == 2
     with pytest.raises(ValueError, match="ahead"):
         RailForecaster(run.interface, ahead=0)
     with pytest.raises(ValueError, match="force has 9 values for 10 magnets"):
@@ -250,12 +261,15 @@ def test_forecast_steps_are_the_step_predictions_and_the_guideways_rail() -> Non
         steps.next()
 
 
-def test_a_prepared_track_is_the_forecast_built_later() -> None:
-    """prepare_track (the lockstep guideway, while the controller solves a plan) builds the
-    magnet-dependent part of the forecast at the plan's end: the forecast made there uses it
-    (no second build) and is bitwise the one a fresh forecaster builds from the same state."""
+@pytest.mark.parametrize("ahead", [8, 3])
+def test_a_prepared_track_is_the_forecast_made_later(ahead: int) -> None:
+    """prepare_track (the lockstep guideway, while the controller solves a plan) makes the
+    magnet-dependent part of the forecast at the plan's end: the forecast made there uses it (no
+    second build or advance). Four steps on with ``ahead`` = 8 the track advances by four and the
+    forecast equals a fresh forecaster's to rounding; with ``ahead`` = 3 it is built, bitwise the
+    fresh one."""
     run = _guideway()
-    forecaster = RailForecaster(run.interface)
+    forecaster = RailForecaster(run.interface, ahead=ahead)
     x, v, f = 12.0 - 1.2 * np.arange(10), np.full(10, 27.78), np.full(10, 26_880.0)
     forecaster.forecast(x, v, f, 4)
     later = x
@@ -263,9 +277,13 @@ def test_a_prepared_track_is_the_forecast_built_later() -> None:
         run.interface.step_strong(later, v, f, f)
         later = later + v * run.dt
     forecaster.prepare_track(later, v, 4)
-    assert forecaster.builds == 2
+    counts = (1, 4) if ahead >= 4 else (2, 0)
+    assert (forecaster.builds, forecaster.advances) == counts
     got = forecaster.forecast(later, v, f, 4)
-    assert forecaster.builds == 2 and forecaster.advances == 0
+    assert (forecaster.builds, forecaster.advances) == counts
     want = RailForecaster(run.interface).forecast(later, v, f, 4)
-    for name in ("rail", "rate", "sensitivity", "rate_sensitivity", "position"):
-        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    if ahead >= 4:
+        assert max(_differences(got, want).values()) <= INCREMENTAL_TOL
+    else:
+        for name in ("rail", "rate", "sensitivity", "rate_sensitivity", "position"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name

@@ -168,16 +168,24 @@ def test_scheme_defaults_are_the_exact_ones() -> None:
         Delays((2, 1), (0, 0))
 
 
-def test_crossing_with_jittered_delays_is_the_monolithic_run(ems) -> None:
+@pytest.mark.parametrize(("every", "stall", "delays"), [(1, 0.0, ((1, 2), (1, 2))), (4, 0.0, ((1, 2), (1, 2))),
+                                                     (4, 0.1, ((0, 1), (1, 2)))])
+def test_crossing_with_jittered_delays_is_the_monolithic_run(ems, every: int, stall: float,
+                                                             delays: tuple[tuple[int, int], ...]) -> None:
     """The shipped car over the span at 27.78 m/s, loads and rail each 1 or 2 steps late at
     random: with the lead 2 and the 5-step forecast every step is exact, so the run is the
-    monolithic strong run (its first steps hold the start force a little longer: 1e-6)."""
+    monolithic strong run (its first steps hold the start force a little longer: 1e-6). The
+    same with a forecast every 4 steps over 8 (realtime.forecast_every), and with a vehicle that
+    misses a tenth of its periods (loads then at most 1 step late): the period after a miss sends
+    the loads of two steps, both in time (no catch-up step after the start)."""
     params = load_config(None, ["load.length=1.2"])
     mono = run_coupled(params, ems).summary
-    s = run_delayed(params, ems, delays=Delays((1, 2), (1, 2)), seed=7)
-    assert s["status_ok"] and (s["lead"], s["horizon"]) == (2, 5)
+    s = run_delayed(params, ems, delays=Delays(*delays), seed=7, lead=2, every=every, stall=stall)
+    assert s["status_ok"] and (s["lead"], s["horizon"]) == (2, 2 + 2 + every)
     assert s["steps"] == mono["steps"] and s["late_forecasts"] == 0
     assert s["loads_on_time"] >= s["steps"] - 5              # only the start holds
+    # caught up only at the start (the first forecast arrives a few steps in), not after a miss
+    assert s["catch_up_steps"] <= 4 and (s["stalls"] > 100 if stall else s["stalls"] == 0), s
     assert s["max_gap_deviation_m"] <= 0.003
     for key in ("max_gap_deviation_m", "min_gap_m", "rail_mid_peak_m", "bridge_mid_peak_m"):
         assert s[key] == pytest.approx(mono[key], rel=1e-6), key

@@ -43,7 +43,8 @@ points) the forecast of t_{m+1} shares all but its last row with that of t_m,
 
     S_{h,j}(m+1) = S_{h+1,j+1}(m),   h = 1..H−1,
 
-and a step needs U, R, R' of the far end x_{m+1+H} only (evaluated for several coming steps in
+(likewise S_{h,j}(m+s) = S_{h+s,j+s}(m) for a forecast s steps after the last: the guideway's
+``realtime.forecast_every``), and a step needs U, R, R' of the far end x_{m+1+H} only (evaluated for several coming steps in
 one call, as are the irregularity rows). The free response is the lifted form of its recursion
 (the prediction matrices of model predictive control: J. M. Maciejowski, *Predictive Control
 with Constraints*, Prentice Hall 2002, ch. 2),
@@ -356,10 +357,11 @@ class _Horizon:
     [K_{H−1} … K_0] (2N × H n_l), and the (h, j) of the blocks 1 ≤ j ≤ h ≤ H with the index
     H − (h − j) − 1 of K_{h−j} among those factors."""
 
-    __slots__ = ("powers", "select", "factors", "h", "j", "k")
+    __slots__ = ("horizon", "powers", "select", "factors", "h", "j", "k", "_new")
 
     def __init__(self, phi: FloatArray, g0_l: FloatArray, g1_l: FloatArray, horizon: int) -> None:
         big, two_n = horizon, phi.shape[0]
+        self.horizon = big
         powers = [np.eye(two_n)]
         for _ in range(big):
             powers.append(powers[-1] @ phi)
@@ -375,15 +377,27 @@ class _Horizon:
         h, j = np.tril_indices(big)
         self.h, self.j = h, j                              # h − 1, j − 1 (0-based)
         self.k = big - (h - j) - 1
+        self._new: dict[int, tuple[NDArray[np.intp], ...]] = {}
+
+    def new_rows(self, steps: int) -> tuple[NDArray[np.intp], ...]:
+        """After an advance by ``steps`` = s: (the new rows h − 1 = H − s .. H − 1, then the (h − 1,
+        j − 1, K index) of their blocks 1 ≤ j ≤ h), 0-based as ``h``, ``j``, ``k``."""
+        got = self._new.get(steps)
+        if got is None:
+            new = self.h >= self.horizon - steps
+            got = self._new[steps] = (np.arange(self.horizon - steps, self.horizon), self.h[new], self.j[new],
+                                      self.k[new])
+        return got
 
 
 class RailForecaster:
     """Builds :class:`RailForecast` from the state of a guideway's exact stepper.
 
     Incremental (module docstring, "The producer"): when the magnets of a call are those of the
-    previous one advanced by v·dt (to rounding: |x − (x_prev + v dt)| ≤ 32 ε (max |x_{m+H}| +
-    ``ahead`` max |v| dt + 1 m), ε the float64 epsilon), at the same speeds and horizon, only the far end t_{m+H} is new and
-    the rest is the previous forecast's, shifted; otherwise (the first call, a change of speed or
+    previous one advanced by s·v·dt, 1 ≤ s ≤ min(H, ``ahead``) (a forecast every step or every s;
+    to rounding: |x − (x_prev + s v dt)| ≤ 32 ε (max |x_{m+H}| + ``ahead`` max |v| dt + 1 m), ε
+    the float64 epsilon), at the same speeds and horizon, only the far ends t_{m+H+1..m+H+s} are
+    new and the rest is the previous forecast's, shifted by s; otherwise (the first call, a change of speed or
     horizon, a jump of the magnets) everything is built (the full build). Equal to the full build
     to rounding (1e-12 of each block's and each row's largest value: test_realtime_forecast.py).
     The same magnets again (a standing car) reuse everything that depends on them.
@@ -440,17 +454,29 @@ class RailForecaster:
 
     def _operators(self, x: FloatArray, v: FloatArray, horizon: int) -> _Track:
         """The track of the forecast for magnets at ``x`` moving at ``v``: the kept one (same
-        magnets), advanced by one step (the magnets advanced by v·dt), else built."""
+        magnets), advanced by s ≤ min(H, ``ahead``) steps (the magnets advanced by s·v·dt: a
+        forecast every step, or every few), else built."""
         t = self._track
         key, speed_key = x.tobytes(), v.tobytes()
         if t is not None and t.horizon == horizon and t.speed_key == speed_key and t.count == x.size:
             if key == t.key:
                 return t
-            if self.incremental and (key == t.next_key or float(np.abs(x - t.next).max()) <= t.slack):
-                self._advance(t, x, key)
+            steps = self._steps_on(t, x, key) if self.incremental else 0
+            if steps:
+                self._advance(t, x, key, steps)
                 return t
         self._track = t = self._build(x, v, horizon)
         return t
+
+    def _steps_on(self, t: _Track, x: FloatArray, key: bytes) -> int:
+        """s (1 ≤ s ≤ min(H, ``ahead``)) if ``x`` is the kept forecast's magnets x_{m+s} (to the
+        slack: |x − x_{m+s}| ≤ ``slack``), else 0."""
+        if key == t.next_key:
+            return 1
+        for steps in range(1, min(t.horizon, self.ahead) + 1):
+            if float(np.abs(x - t.xs[steps]).max()) <= t.slack:
+                return steps
+        return 0
 
     def _far_end(self, t: _Track, slot: int, x: FloatArray, steps: int) -> None:
         """Slots ``slot .. slot+steps−1`` of ``t``, the steps whose magnets are at x + (i + 1) v dt
@@ -517,23 +543,25 @@ class RailForecaster:
         reach = float(np.abs(t.xs[-1]).max()) + float(np.abs(t.speed).max()) * self.ahead * self._dt
         t.slack = _EPS32 * (reach + 1.0)
 
-    def _advance(self, t: _Track, x: FloatArray, key: bytes) -> None:
-        """t_m → t_{m+1}: S_{h,j}(m+1) = S_{h+1,j+1}(m) for h < H; row H from the far end,
-        S_{H,j} = [R; R']_{m+1+H} K_{H−j} Z_{m+1+j}."""
+    def _advance(self, t: _Track, x: FloatArray, key: bytes, steps: int = 1) -> None:
+        """t_m → t_{m+s} (s = ``steps`` ≤ min(H, ``ahead``)): S_{h,j}(m+s) = S_{h+s,j+s}(m) for
+        h ≤ H − s; the rows h > H − s from their far ends, S_{h,j} = [R; R']_{m+s+h} K_{h−j}
+        Z_{m+s+j} (1 ≤ j ≤ h), in one batched product."""
         big, n, nl = t.horizon, t.count, self._b_l_t.shape[1]
-        if t.start + big >= t.filled:         # no far end of t_{m+1+H} yet
+        if t.start + steps + big - 1 >= t.filled:     # no far end of t_{m+s+H} yet
             self._refill(t)
-        t.start += 1
-        slot = t.start + big - 1              # the slot of t_{m+1+H}
-        rk = (t.rows[slot] @ self._of_horizon(big).factors).reshape(2 * n, big, nl).transpose(1, 0, 2)
-        blocks = np.matmul(rk, t.z[t.start: slot + 1])                            # (H, 2n, n)
+        t.start += steps
+        of = self._of_horizon(big)
+        rows, h, j, k = of.new_rows(steps)            # 0-based: new row h − 1, its j − 1, K_{h−j}'s index
+        rk = (t.rows[t.start + rows] @ of.factors).reshape(rows.size, 2 * n, big, nl)
+        blocks = np.matmul(rk[h - (big - steps), :, k], t.z[t.start + j])                # (pairs, 2n, n)
         old = t.both
         t.both = np.zeros(old.shape)
-        t.both[:, 1:big, 1:big] = old[:, 2:, 2:]
-        t.both[:, big, 1:] = blocks.reshape(big, 2, n, n).transpose(1, 0, 2, 3)
+        t.both[:, 1:big + 1 - steps, 1:big + 1 - steps] = old[:, 1 + steps:, 1 + steps:]
+        t.both[:, h + 1, j + 1] = blocks.reshape(-1, 2, n, n).transpose(1, 0, 2, 3)
         t.both.flags.writeable = False
         self._set_magnets(t, x, key)
-        self.advances += 1
+        self.advances += steps
 
     def _set_magnets(self, t: _Track, x: FloatArray, key: bytes) -> None:
         """The forecast's magnets x_{m+h} (read-only: the next call compares with them)."""
@@ -543,14 +571,15 @@ class RailForecaster:
         t.next = t.xs[1]
         t.next_key = t.next.tobytes()
 
-    def prepare(self) -> None:
-        """Evaluate now the far-end operators the next forecasts need if the magnets move on by
-        v·dt (one evaluation every ``ahead`` steps, otherwise inside :meth:`forecast`): for a
-        realtime step, called after the forecast is published, in the time before the next step,
-        it keeps that evaluation out of the next forecast's latency. Nothing to do for a
+    def prepare(self, steps: int = 1) -> None:
+        """Evaluate now the far-end operators the next forecast needs if the magnets move on by
+        ``steps``·v·dt (one evaluation every ``ahead`` steps, otherwise inside :meth:`forecast`):
+        for a realtime step, called after the forecast is published, in the time before the next
+        step, it keeps that evaluation out of the next forecast's latency. Nothing to do for a
         standing car, before the first forecast, or while not ``incremental``."""
         t = self._track
-        if t is not None and self.incremental and t.start + t.horizon >= t.filled and t.speed.any():
+        if (t is not None and self.incremental and t.start + steps + t.horizon - 1 >= t.filled
+                and t.speed.any()):
             self._refill(t)
 
     def prepare_track(self, position: ArrayLike, speed: ArrayLike, horizon: int) -> None:

@@ -52,6 +52,7 @@ class GuidewayDiagnostics:
             behind = 0 if self.paused or not steps else self.schedule.behind(self.sim.k)
             expected = steps + c["skipped_steps"] + behind
             out.update(published=c["published"], expected_steps=expected, late_loads=c["late_loads"],
+                       forecasts=c["forecasts"],
                        published_fraction=c["published"] / expected if expected else float("nan"),
                        lateness_p50_ms=lat.percentile(50) * 1e3, lateness_p99_ms=lat.percentile(99) * 1e3,
                        lateness_max_ms=(lat.max * 1e3 if lat.count else float("nan")),

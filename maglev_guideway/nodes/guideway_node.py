@@ -139,6 +139,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                       for ns in values["vehicles"]]
         self._multi = len(self.slots) > 1
         self.forecast_horizon: int = values["realtime.forecast_horizon"]
+        #: realtime: steps between two forecasts (the controller reads the newest's later rows)
+        self.forecast_every: int = values["realtime.forecast_every"]
+        if self.forecast_every > self.forecast_horizon:
+            raise ConfigError(f"realtime.forecast_every = {self.forecast_every} > realtime.forecast_horizon = "
+                              f"{self.forecast_horizon}: a forecast must reach the next one; allowed: 1 .. "
+                              "realtime.forecast_horizon")
         #: lockstep: steps per exchange with a forecasting controller (1: an exchange a step)
         self.lockstep_horizon: int = values["lockstep.horizon"]
         # realtime, or lockstep with a horizon; one vehicle, exact stepper, one span (the forecast
@@ -153,6 +159,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 f"lockstep.horizon = {self.lockstep_horizon}: the lockstep rail forecast needs one vehicle, "
                 "integrator.method exact and one span; exchanging once a step (rail_prediction)")
         self._plan = LoadPlan()
+        self._forecast_due = True       # realtime: forecast at the next step (the first; after a timeout, a reset)
         self._prefixes = [s.namespace for s in self.slots] if self._multi else None
         self._request_wall = time.monotonic()       # when the current request was first published
         self._last_resend = time.monotonic()
@@ -759,6 +766,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         if self._loads_timed_out(slot, wall):
             slot.current = NO_MAGNETS
             self._plan = LoadPlan()
+            self._forecast_due = True
             self.sim.step(NO_MAGNETS)
         else:
             if current.names != held.names:       # the magnets, learnt from the loads (advanced to t_k)
@@ -769,13 +777,17 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             slot.current = self.sim.step_strong(current, end)
             self.counters["strong_steps"] += 1
         stamp_ns = self._stepped()
-        if slot.current.names:
+        if slot.current.names and (self.sim.k % self.forecast_every == 0 or self._forecast_due):
             forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,
                                                  self.forecast_horizon)
             slot.forecast_pub.publish(slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names,
                                                                            forecast.to_vector()))
-        self._publish_outputs(stamp_ns)
-        self._forecaster.prepare()    # the next forecasts' far-end operators, before the next tick
+            self._forecast_due = False
+            self.counters["forecasts"] += 1
+            self._publish_outputs(stamp_ns)
+            self._forecaster.prepare(self.forecast_every)    # the next forecast's far ends, before it is due
+        else:
+            self._publish_outputs(stamp_ns)
 
     # ------------------------------------------------------------------ outputs
     def _publish_outputs(self, stamp_ns: int) -> None:
@@ -835,6 +847,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             for s in self.slots:
                 s.reset()
             self._plan = LoadPlan()
+            self._forecast_due = True
             self._peaks.clear()
             self.counters["resets"] += 1
             self._rejected_reported = self.counters["rejected"]

@@ -79,9 +79,13 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     NodeParam("record.writer", "thread", "", "where the bag is written: process (a child process with its own "
               "GIL: the step loop pays a few us a message) or thread (a thread of this node, under its GIL)",
               choices=WRITER_KINDS),
-    NodeParam("realtime.forecast_horizon", 5, "", "realtime: steps H of guideway/rail_forecast (published while a "
-              "controller subscribes; it must cover the controller's lead plus the rail's transport delay plus 1)",
-              1, 20),
+    NodeParam("realtime.forecast_horizon", 8, "", "realtime: steps H of guideway/rail_forecast (published while a "
+              "controller subscribes; it must cover the controller's lead plus the rail's transport delay plus "
+              "realtime.forecast_every)", 1, 20),
+    NodeParam("realtime.forecast_every", 4, "", "realtime: steps between two guideway/rail_forecast messages "
+              "(the controller holds the newest and reads the steps it covers; fewer messages of a longer "
+              "horizon: 4 with H = 8 sends 40 % fewer bytes a step than 1 with H = 5); at most "
+              "realtime.forecast_horizon", 1, 20),
     NodeParam("realtime.stamp_tolerance_s", 0.05, "s", "realtime: loads stamped further ahead of the "
               "guideway's clock than this are rejected (stamp_ahead)", 0.0, 3600.0, runtime=True),
     NodeParam("record.topics", list(topics.DEFAULT_RECORDED), "",

@@ -74,7 +74,7 @@ from ..model.realtime_corrector import RailForecast, horizon_of
 from ..vehicle.realtime import RealtimePredictor
 from .schedule import RealtimeSchedule
 from .vehicle_params import NODE_PARAMS
-from .wire import JointStateData, JointStateDecoder, JointStateEncoder, WireError, decode_prediction
+from .wire import JointStateData, JointStateDecoder, JointStateEncoder, WireError, decode_prediction, header_stamp_ns
 
 NODE_NAME = "vehicle_node"
 
@@ -128,12 +128,15 @@ class VehicleNode(Node):
         self._latest_r = (np.zeros(len(self.names)), np.zeros(len(self.names)))
         self._latest_rail_wall: float | None = None
         self._first_rail_ns: int | None = None     # realtime: the stamp of the first rail (the guideway's grid)
+        self._latest_rail_ns: int | None = None    # realtime: the newest rail's stamp (the guideway's progress)
+        self._latest_rail_raw: bytes | None = None  # realtime, strong: the newest rail, not decoded yet
         self.dt_ns = seconds_to_ns(self.dt)
         # realtime, strong: the lead and plan of the loads sent, and the newest forecast (raw, decoded)
         self._predictor = (RealtimePredictor(len(self.names), self.dt, self.lead_steps)
                            if self.mode == "realtime" and self.coupling == "strong" else None)
         self._forecast_raw: bytes | None = None
         self._forecast: tuple[RailForecast, int] | None = None
+        self._forecast_ages: Counter[int] = Counter()    # realtime, strong: steps from the newest forecast, a tick
         self._forecast_decoder = JointStateDecoder()
         self._last_publish_wall = 0.0        # steady clock of the last loads published
         self._last_loads = b""          # the last answer (CDR), repeated for a re-sent request
@@ -304,7 +307,14 @@ class VehicleNode(Node):
     def _on_rail(self, data: bytes) -> None:
         t0 = time.perf_counter()
         with self._lock:
-            self._handle_rail(self._rail_decoder.decode(data))
+            if self._predictor is not None and self._latest_rail_ns is not None and self.mode == "realtime":
+                # realtime, strong: the forecast carries the rail; of the rail (every step) only the
+                # guideway's progress is read here, and the newest is decoded when a step needs it
+                self._latest_rail_raw = data
+                self._latest_rail_ns = header_stamp_ns(data)
+                self._latest_rail_wall = time.monotonic()
+            else:
+                self._handle_rail(self._rail_decoder.decode(data))
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
 
@@ -335,6 +345,7 @@ class VehicleNode(Node):
         if self.mode == "realtime":
             self._latest_r = self._rail_of(msg)
             self._latest_rail_wall = time.monotonic()
+            self._latest_rail_ns, self._latest_rail_raw = msg.stamp_ns, None
             if self._first_rail_ns is None:
                 self._first_rail_ns = msg.stamp_ns
             return
@@ -579,6 +590,8 @@ class VehicleNode(Node):
         newest forecast and the loads sent since, and send the loads of that step, stamped with it.
         At k = 0 the loads of t_0, from the rail then (the guideway learns the magnets from them)."""
         if k == 0:
+            if self._latest_rail_raw is not None:
+                self._latest_r = self._rail_of(self._rail_decoder.decode(self._latest_rail_raw))
             loads = self.model.magnet_loads(0.0, self._latest_r[0])
             assert self._predictor is not None
             self._predictor.record(0, loads.force)
@@ -593,19 +606,24 @@ class VehicleNode(Node):
             return
         forecast, m = newest
         now_step = round((self.get_clock().now().nanoseconds - self._origin_ns) / self.dt_ns)
-        # L steps ahead of the guideway's step now, but never beyond what the forecast covers (a
-        # guideway that fell behind its schedule: the vehicle then keeps the guideway's pace)
-        target = min(max(now_step, m) + self.lead_steps + 1, m + forecast.horizon)
+        self._forecast_ages[min(now_step - m, 99)] += 1
         assert self._predictor is not None
+        # L steps ahead of the guideway's step now, but never beyond what the forecast covers (a
+        # guideway that fell behind its schedule: the vehicle then keeps the guideway's pace).
+        # Sent: the loads of the target, and of the steps before it that are still L ahead of
+        # the guideway's step now (after a vehicle step that came late); the others are caught up
+        target = self._predictor.target(now_step, m, forecast.horizon)
         try:
-            loads = self._predictor.advance(self.model, forecast, m, target)
+            sent = self._predictor.advance(self.model, forecast, m, target,
+                                           send_after=now_step + self.lead_steps - 1)
         except RuntimeError as exc:               # the strong step did not converge
             return self._fail(f"realtime strong coupling at {self.model.time:.6f} s did not converge: {exc}")
         self.counters["steps"] = round(self.model.time / self.dt)
         self.counters["late_forecasts"] = self._predictor.late_forecasts
-        if loads is not None:
-            stamp_ns = self._origin_ns + target * self.dt_ns
+        for step, loads in sent:
+            stamp_ns = self._origin_ns + step * self.dt_ns
             self._publish(stamp_ns, loads.position, loads.velocity, loads.force)
+        if sent:
             self._publish_vehicle_state(stamp_ns)
         else:   # no newer forecast: the last loads again, now and then (the guideway must not time them out)
             self._keep_alive()
@@ -676,6 +694,11 @@ class VehicleNode(Node):
             "repeated_requests": self.counters["repeated_requests"], "resets": self.counters["resets"],
             "coupling": self.coupling,   # realtime: strong = on the guideway's rail forecast
             "late_forecasts": self._predictor.late_forecasts if self._predictor is not None else 0,
+            # realtime, strong: steps integrated without their loads sent (the vehicle fell behind its
+            # lead), and steps whose lead the newest forecast's horizon shortened
+            "catch_up_steps": self._predictor.catch_up_steps if self._predictor is not None else 0,
+            "short_leads": self._predictor.short_leads if self._predictor is not None else 0,
+            "forecast_age_steps": {str(age): n for age, n in sorted(self._forecast_ages.items())},
             "strong_steps": self.counters["strong_steps"], "joined_mid_run": self.counters["joined_mid_run"],
             "status_ok": bool(status.ok) and self.failure is None,
             "status": status.message if self.failure is None else f"{status.message}; error: {self.failure}",

@@ -24,7 +24,9 @@ Schemes (:data:`SCHEMES`):
   ramps to the loads stamped t_{k+1} (:class:`~maglev_guideway.model.realtime_corrector.LoadPlan`).
   Exact (the monolithic strong coupling of :mod:`.coupled`) when d_v ≤ L and d_g + L + 1 ≤ H;
   with a shorter horizon the vehicle extrapolates the forecast (H = 1: only the lockstep
-  prediction is published).
+  prediction is published). With a forecast every ``every`` periods (the nodes'
+  ``realtime.forecast_every``) exact when d_g + L + every ≤ H. A vehicle that misses a period
+  (``stall``) advances two steps in the next and sends the loads of both: exact while d_v < L.
 * ``law``: ``predictive`` and, on the guideway, the vehicle's linear force law applied within
   its step (:func:`~maglev_guideway.model.realtime_corrector.constitutive_end_force`; the loads
   carry the end rail the vehicle assumed; D_r, D_v from the vehicle at the start).
@@ -86,9 +88,10 @@ class Delays:
 
 
 def scheme_defaults(scheme: str, delays: Delays, lead: int | None = None,
-                    horizon: int | None = None) -> tuple[int, int]:
+                    horizon: int | None = None, every: int = 1) -> tuple[int, int]:
     """(L, H) of a scheme: ``explicit`` (0, 1); else L = the largest loads delay and H = the
-    largest rail delay + L + 1 unless given (the smallest that keep the loop exact).
+    largest rail delay + L + ``every`` unless given (the smallest that keep the loop exact with a
+    forecast every ``every`` steps).
 
     Raises:
         ValueError: lead < 0 or horizon < 1.
@@ -96,7 +99,7 @@ def scheme_defaults(scheme: str, delays: Delays, lead: int | None = None,
     if scheme == "explicit":
         return 0, 1
     big_l = delays.loads[1] if lead is None else int(lead)
-    big_h = delays.rail[1] + big_l + 1 if horizon is None else int(horizon)
+    big_h = delays.rail[1] + big_l + int(every) if horizon is None else int(horizon)
     if big_l < 0 or big_h < 1:
         raise ValueError(f"lead = {big_l}, horizon = {big_h}; allowed: lead >= 0, horizon >= 1 (steps)")
     return big_l, big_h
@@ -142,17 +145,21 @@ class DelayedLoop:
         scheme: one of :data:`SCHEMES`.
         delays: the transport delays.
         lead: L (steps) of ``predictive``/``law``; default the largest loads delay.
-        horizon: H (steps) of the forecast; default the largest rail delay + L + 1 (exact).
+        horizon: H (steps) of the forecast; default the largest rail delay + L + ``every`` (exact).
         tolerance: None (the vehicle model's own strong step) or the Newton tolerance of the
             linear analysis (relative to the static force; then ``sensitivities`` are used).
         sensitivities: (D_r, D_v, Y_r, Y_v) of the vehicle kept fixed (linear analysis, ``law``).
-        seed: of the random delays.
+        seed: of the random delays (and stalls).
+        every: ``predictive``/``law``: the guideway publishes its forecast every that many periods
+            (``realtime.forecast_every``; the vehicle reads the newest one's later rows).
+        stall: probability that the vehicle misses a period (its process did not get the CPU; never
+            two in a row): the next period advances two steps and sends the loads of both.
     """
 
     def __init__(self, run: CoupledRun, scheme: str = "predictive",
                  delays: Delays = Delays.fixed(1, 1), lead: int | None = None, horizon: int | None = None,
                  tolerance: float | None = None, sensitivities: RailSensitivities | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, every: int = 1, stall: float = 0.0) -> None:
         if scheme not in SCHEMES:
             raise ValueError(f"scheme = {scheme!r}; allowed: {', '.join(SCHEMES)}")
         vehicle = run.vehicle
@@ -164,12 +171,17 @@ class DelayedLoop:
         self.vehicle = vehicle
         self.dt = self.run.dt
         self.n = vehicle.count
-        self.lead, self.horizon = scheme_defaults(scheme, delays, lead, horizon)
+        if not (isinstance(every, (int, np.integer)) and every >= 1) or not 0.0 <= stall < 1.0:
+            raise ValueError(f"every = {every!r} (an integer >= 1), stall = {stall!r} (0 <= stall < 1)")
+        self.every = 1 if scheme == "explicit" else int(every)
+        self.stall = float(stall)
+        self.stalls = 0                                             # periods the vehicle missed
+        self.lead, self.horizon = scheme_defaults(scheme, delays, lead, horizon, self.every)
         self.tolerance = tolerance
         self.sensitivities = sensitivities
         self.forecaster = RailForecaster(self.run.interface)
         self.predictor = RealtimePredictor(self.n, self.dt, self.lead)
-        rng = np.random.default_rng(seed)
+        rng = self.rng = np.random.default_rng(seed)
         self.to_guideway = _Wire(rng, *delays.loads)
         self.to_vehicle = _Wire(rng, *delays.rail)
         self.k = 0
@@ -184,6 +196,7 @@ class DelayedLoop:
         self.speeds = self.run.speeds
         self.x0 = self.run.positions().copy()
         self._law: dict[int, _Loads] = {}          # law: the loads with the rail they assumed, by stamp
+        self._stalled = False                      # the vehicle missed the last period
 
     # ------------------------------------------------------------------ kinematics
     def positions(self, k: int) -> FloatArray:
@@ -191,7 +204,10 @@ class DelayedLoop:
         return self.x0 + self.speeds * (k * self.dt)
 
     def publish(self) -> None:
-        """The guideway's message of t_k (its state now) into the wire to the vehicle."""
+        """The guideway's message of t_k (its state now) into the wire to the vehicle (every
+        ``every`` periods)."""
+        if self.k % self.every:
+            return
         fc = self.forecaster.forecast(self.positions(self.k), self.speeds, self.f_g,
                                       1 if self.scheme == "explicit" else self.horizon)
         self.to_vehicle.send(self.k, self.k, fc)
@@ -239,6 +255,12 @@ class DelayedLoop:
             self.to_guideway.send(k, k, _Loads(f))
             return
         target = k + self.lead + 1
+        if self.stall and self.tolerance is None and self.inbox is not None:
+            stalled, self._stalled = not self._stalled and self.rng.random() < self.stall, False
+            if stalled:
+                self._stalled = True
+                self.stalls += 1
+                return
         if self.inbox is None:
             if k == 0:                 # the first loads: the guideway learns the magnets (an explicit start)
                 f = np.array(veh.magnet_loads(veh.time).force)
@@ -247,10 +269,12 @@ class DelayedLoop:
             return
         m, fc = self.inbox
         if self.tolerance is None:
-            loads = self.predictor.advance(veh, fc, m, target)
-            if loads is not None:
-                r1, v1 = veh.rail_estimate
-                self.to_guideway.send(k, target, _Loads(np.array(loads.force), r1, v1))
+            # the loads of the target and of the steps before it still L ahead of the guideway (as
+            # the vehicle node sends them)
+            sent = self.predictor.advance(veh, fc, m, target, send_after=k + self.lead - 1)
+            for step, loads in sent:
+                rail = veh.rail_estimate if step == target else (None, None)
+                self.to_guideway.send(k, step, _Loads(np.array(loads.force), *rail))
             return
         # the linear analysis: one lead step from the state y at t_{target−1}, converged tightly
         dyn = veh.dynamics
@@ -440,7 +464,8 @@ class DelayedLoop:
 
 def run_delayed(params: GuidewayParameters, vparams: VehicleParams, *, scheme: str = "predictive",
                 delays: Delays = Delays.fixed(1, 1), lead: int | None = None, horizon: int | None = None,
-                seed: int = 0, duration: float | None = None, stop_on_violation: bool = True) -> dict[str, Any]:
+                seed: int = 0, duration: float | None = None, stop_on_violation: bool = True, every: int = 1,
+                stall: float = 0.0) -> dict[str, Any]:
     """Run the vehicle over the guideway in the delayed realtime loop (:class:`DelayedLoop`) and
     summarise it as :func:`.coupled.run_coupled` does (same duration rule): ``status_ok``,
     ``status``, ``max_gap_deviation_m`` (largest |gap − nominal| over the run, at every RK4
@@ -448,9 +473,12 @@ def run_delayed(params: GuidewayParameters, vparams: VehicleParams, *, scheme: s
     ``dt``; and of the loop: ``scheme``, ``delay_steps`` ({loads, rail}: [lo, hi]), ``lead``,
     ``horizon``, ``loads_on_time``/``loads_held`` (guideway steps whose end force had arrived /
     was held from an older stamp), ``late_forecasts`` (vehicle steps beyond the horizon),
-    ``wall_time_s``. Ends at the first gap violation (``stop_on_violation``)."""
+    ``every`` (periods between forecasts), ``stalls`` (periods the vehicle missed),
+    ``catch_up_steps`` (vehicle steps whose loads were not sent), ``wall_time_s``. Ends at the
+    first gap violation (``stop_on_violation``)."""
     vehicle = VehicleModel(vparams)
-    loop = DelayedLoop(CoupledRun(params, vehicle, "explicit"), scheme, delays, lead=lead, horizon=horizon, seed=seed)
+    loop = DelayedLoop(CoupledRun(params, vehicle, "explicit"), scheme, delays, lead=lead, horizon=horizon, seed=seed,
+                       every=every, stall=stall)
     steps = _steps_of(params, vehicle, duration)
     g = loop.run.guideway
     mid = 0.5 * params.span_length
@@ -484,4 +512,5 @@ def run_delayed(params: GuidewayParameters, vparams: VehicleParams, *, scheme: s
             "min_gap_m": gmin, "max_gap_m": gmax,
             "bridge_mid_peak_m": float(peaks[0]), "rail_mid_peak_m": float(peaks[1]),
             "dt": loop.dt, "steps": done, "loads_on_time": loop.loads.on_time, "loads_held": loop.loads.held,
-            "late_forecasts": loop.predictor.late_forecasts, "wall_time_s": wall}
+            "late_forecasts": loop.predictor.late_forecasts, "every": loop.every, "stalls": loop.stalls,
+            "catch_up_steps": loop.predictor.catch_up_steps, "wall_time_s": wall}

@@ -6,7 +6,7 @@ reads left the guideway d_g steps ago (a step is dt, the guideway's grid t_k = k
 vehicle therefore computes its loads L ≥ d_v steps ahead of the guideway: at wall-clock step k
 its model is at t_{k+L}; it takes the newest rail forecast it holds, stamped t_m (m ≥ k − d_g;
 :class:`~maglev_guideway.model.realtime_corrector.RailForecast`, published by the guideway every
-step), and the forces F_{m+1..k+L} it has itself sent for the steps after t_m (the plan; a stamp
+step or every few), and the forces F_{m+1..k+L} it has itself sent for the steps after t_m (the plan; a stamp
 it did not send is one at which the guideway holds the force before it), and has the rail of its
 coming step exactly (the guideway is linear):
 
@@ -28,9 +28,17 @@ Beyond the design (a load later than L steps: the guideway holds the newest it h
 older than H − L − 1 steps: the forecast is extrapolated, :meth:`RailForecast.blocks`) the step is
 no longer exact; both are counted (:attr:`RealtimePredictor.late_forecasts`).
 
-Catching up (at start, when the first forecast arrives, or after the vehicle fell behind): the
-steps before the lead step are integrated against the forecast rail with the sensitivity set to 0
-and their forces are not sent: the guideway holds the force it has, as the plan assumes.
+The guideway may publish its forecast only every few steps (``realtime.forecast_every``, with a
+horizon longer by as many steps): the vehicle reads the newest one's later rows, h grows until the
+next arrives. When the vehicle advances several steps at once (its own step was late, or a newer
+forecast lifted the horizon's cap on its lead, :meth:`RealtimePredictor.target`), every step whose
+loads are stamped after the newest step the guideway is known to have reached is solved strongly
+and its loads are sent, so that the guideway still applies them in time.
+
+Catching up (at start, when the first forecast arrives, or after the vehicle fell behind the
+guideway): the steps before the lead step that end at or before the guideway's newest step are
+integrated against the forecast rail with the sensitivity set to 0 and their forces are not sent:
+the guideway holds the force it has, as the plan assumes.
 
 SI units; rail deflections, rates and forces positive DOWNWARD.
 """
@@ -80,6 +88,8 @@ class RealtimePredictor:
         self.keep = int(keep)
         self._plan: dict[int, FloatArray] = {}
         self.late_forecasts = 0     #: steps whose forecast was beyond its horizon (extrapolated)
+        self.catch_up_steps = 0     #: steps integrated without sending their loads (the guideway holds)
+        self.short_leads = 0        #: targets the forecast's horizon cut short (:meth:`target`)
 
     # ------------------------------------------------------------------ the plan
     def record(self, step: int, force: ArrayLike) -> None:
@@ -130,27 +140,44 @@ class RealtimePredictor:
         forces = self.planned(m, step, forecast.force)
         return forecast.step_prediction(h, forces)
 
+    def target(self, now_step: int, forecast_step: int, horizon: int) -> int:
+        """The step to advance to at the guideway's step ``now_step`` (on the shared clock) with
+        the newest forecast stamped t_m (m = ``forecast_step``, H = ``horizon``): L steps ahead,
+        max(now, m) + L + 1, but never beyond what the forecast covers, m + H (a guideway behind
+        its schedule, or a forecast late, then paces the vehicle; counted in :attr:`short_leads`)."""
+        wanted = max(int(now_step), int(forecast_step)) + self.lead + 1
+        if wanted > forecast_step + horizon:
+            self.short_leads += 1
+            return int(forecast_step) + int(horizon)
+        return wanted
+
     def advance(self, model: "VehicleModel", forecast: "RailForecast", forecast_step: int,
-                target: int) -> "MagnetLoads | None":
+                target: int, send_after: int | None = None) -> "list[tuple[int, MagnetLoads]]":
         """Advance ``model`` (EMS, its time = its step × dt) to t_target with the forecast, and
-        return the loads stamped t_target to send (recorded in the plan), or None when the model
-        is already there. Steps before the last are catch-up steps (module docstring); a model
-        behind the forecast (step < m) steps against the forecast's rail now, held explicitly.
+        return the loads to send, (step, loads) in order, each recorded in the plan: those of
+        t_target, and of every earlier step after t_``send_after`` (the newest step the guideway
+        is known to have reached: loads stamped later can still be applied; default: only
+        t_target's). The other steps are catch-up steps (module docstring), and a model behind the
+        forecast (step < m) steps against the forecast's rail now, held explicitly. Empty when the
+        model is already at t_target.
         """
         step = int(round(model.time / self.dt))
-        loads = None
+        last = target - 1 if send_after is None else int(send_after)
+        sent: list[tuple[int, MagnetLoads]] = []
         while step < target:
             if step < forecast_step:
                 model.advance(self.dt, forecast.rail[0], forecast.rate[0])
             else:
                 r0, v0, prediction = self.inputs(forecast, forecast_step, step)
-                if step + 1 < target:          # catch-up: the guideway will not apply this force
+                if step + 1 < target and step + 1 <= last:   # catch-up: the guideway will not apply this force
+                    self.catch_up_steps += 1
                     zero = np.zeros_like(prediction.sensitivity)
                     prediction = dataclasses.replace(prediction, sensitivity=zero, rate_sensitivity=zero)
                     model.strong_step(self.dt, r0, v0, prediction)
                 else:
                     loads = model.strong_step(self.dt, r0, v0, prediction)
                     self.record(step + 1, loads.force)
+                    sent.append((step + 1, loads))
             step += 1
         self.forget_before(int(forecast_step))
-        return loads
+        return sent
