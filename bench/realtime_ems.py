@@ -6,8 +6,9 @@ Runs ``--runs`` crossings one after another (guideway_node and the EMS vehicle_n
 prints for each: the vehicle's status and largest gap deviation, and the guideway's fraction of
 steps published, its lateness percentiles, the loads that came late (steps whose end loads had not
 arrived: the newest before were used), and the CPU its realtime loop took a step (callbacks
-included); the vehicle's catch-up steps (integrated without sending their loads), the steps whose
-lead the forecast's horizon shortened, and its process CPU a step; then the medians. Wall-clock
+included; over the run, and from its first strong step to its last); the vehicle's catch-up
+steps (integrated without sending their loads), the steps whose lead the forecast's horizon
+shortened, and its process CPU a step; then the medians. Wall-clock
 figures of a shared machine: the load average is printed beside them. With ``--against KEY=VALUE``
 (repeatable) every run is two crossings side by side, the shipped guideway parameters and those,
 e.g. a forecast every step (``--against realtime.forecast_every=1 --against
@@ -64,7 +65,8 @@ def crossing(guideway_set: list[str], timeout: float = 120.0) -> dict[str, Any]:
             "published_fraction": gw.get("published_fraction"), "lateness_p50_ms": gw.get("lateness_p50_ms"),
             "lateness_p99_ms": gw.get("lateness_p99_ms"), "late_loads": gw.get("late_loads"),
             "strong_steps": gw.get("strong_steps"), "steps": gw.get("steps"), "forecasts": gw.get("forecasts"),
-            "loop_cpu_us_per_step": gw.get("realtime_cpu_us_per_step"), "load_average_1min": os.getloadavg()[0],
+            "loop_cpu_us_per_step": gw.get("realtime_cpu_us_per_step"),
+            "strong_cpu_us_per_step": gw.get("strong_cpu_us_per_step"), "load_average_1min": os.getloadavg()[0],
             "vehicle_catch_up_steps": veh.get("catch_up_steps"), "vehicle_short_leads": veh.get("short_leads"),
             "vehicle_cpu_us_per_step": veh.get("process_cpu_us_per_step")}
 
@@ -75,7 +77,9 @@ def report(label: str, runs: list[dict[str, Any]]) -> None:
     print(f"{label}{ok} of {len(runs)} crossings held levitation; medians: max gap deviation "
           f"{statistics.median(r['max_gap_deviation_mm'] for r in runs):.2f} mm, published "
           f"{100 * statistics.median(r['published_fraction'] or 0.0 for r in runs):.2f} %, loop CPU "
-          f"{statistics.median(r['loop_cpu_us_per_step'] for r in runs):.0f} µs a step; runs with >= 99 % "
+          f"{statistics.median(r['loop_cpu_us_per_step'] for r in runs):.0f} µs a step "
+          f"({statistics.median(r['strong_cpu_us_per_step'] or float('nan') for r in runs):.0f} µs strongly "
+          f"coupled); runs with >= 99 % "
           f"published: {sum((r['published_fraction'] or 0.0) >= 0.99 for r in runs)}")
 
 
@@ -99,7 +103,8 @@ def main() -> int:
                   f"{100 * (r['published_fraction'] or 0.0):.2f} % of steps published, lateness p50 "
                   f"{r['lateness_p50_ms']:.2f} ms p99 {r['lateness_p99_ms']:.1f} ms, {r['late_loads']} late loads of "
                   f"{r['strong_steps']} strong steps, {r['forecasts']} forecasts, loop CPU "
-                  f"{r['loop_cpu_us_per_step']:.0f} µs a step; vehicle: {r['vehicle_catch_up_steps']} catch-up steps, "
+                  f"{r['loop_cpu_us_per_step']:.0f} µs a step ({r['strong_cpu_us_per_step'] or float('nan'):.0f} µs "
+                  f"while strongly coupled); vehicle: {r['vehicle_catch_up_steps']} catch-up steps, "
                   f"{r['vehicle_short_leads']} leads shortened by the forecast's horizon, process CPU "
                   f"{r['vehicle_cpu_us_per_step']:.0f} µs a step; load average {r['load_average_1min']:.2f}")
     for name, guideway_set in configs:

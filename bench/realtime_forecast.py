@@ -13,6 +13,9 @@ deflected and vibrating). Cases, per call:
   the idle time before the next step);
 - ``moving, full build``: the same with ``RailForecaster(incremental=False)``;
 - ``standing``: the same magnets at every call (what depends on them is kept);
+- ``moving, prepared, every P`` (``--every P`` > 1): a forecast every P steps, as guideway_node
+  with ``realtime.forecast_every`` = P (the track advanced by P steps at once; ``prepare(P)``);
+  its figures are per forecast, a step's share is 1/P of them;
 - ``from_vector``, ``to_vector``: of the forecast of the first step.
 
 ``--reference FILE`` times another version of ``model/realtime_corrector.py`` (e.g. the file of an
@@ -24,7 +27,8 @@ incremental producer evaluates the far-end operators every ``ahead`` steps, insi
 unless prepared: the mean and the 99th percentile carry that cost, the median does not).
 Run with ``OPENBLAS_NUM_THREADS=1``; report ``uptime`` with the figures.
 
-Usage: python bench/realtime_forecast.py [--rounds N] [--calls N] [--horizon H] [--reference FILE] [--json]
+Usage: python bench/realtime_forecast.py [--rounds N] [--calls N] [--horizon H] [--every P] [--reference FILE]
+       [--json]
 """
 from __future__ import annotations
 
@@ -64,7 +68,8 @@ def load_reference(path: Path) -> ModuleType:
     return module
 
 
-def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int) -> dict[str, Callable[[], list[tuple[float, float]]]]:
+def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int,
+          every: int = 1) -> dict[str, Callable[[], list[tuple[float, float]]]]:
     """Each case: a round of ``calls`` calls, returning (CPU s, wall s) per call."""
     x0, v, f, dt = run.positions().copy(), run.speeds.copy(), run.force.copy(), run.dt
     make = module.RailForecaster
@@ -74,7 +79,7 @@ def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int) -> dict
     n, t_m = x0.size, forecast.time
     clock, wall = time.thread_time, time.perf_counter
 
-    def moving(prepared: bool = False, **options: Any) -> list[tuple[float, float]]:
+    def moving(prepared: bool = False, steps: int = 1, **options: Any) -> list[tuple[float, float]]:
         forecaster = make(run.interface, **options)
         prepare = getattr(forecaster, "prepare", None) if prepared else None
         x, out = x0, []
@@ -83,8 +88,9 @@ def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int) -> dict
             forecaster.forecast(x, v, f, horizon)
             out.append((clock() - c0, wall() - w0))
             if prepare is not None:
-                prepare()
-            x = x + v * dt
+                prepare(steps) if steps > 1 else prepare()
+            for _ in range(steps):
+                x = x + v * dt
         return out
 
     def standing() -> list[tuple[float, float]]:
@@ -113,9 +119,12 @@ def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int) -> dict
         return out
 
     full = {"incremental": False} if "incremental" in make.__init__.__code__.co_varnames else {}
-    return {"moving": moving, "moving, prepared": lambda: moving(True), "moving, full build": lambda: moving(**full),
-            "standing": standing,
-            "from_vector": from_vector, "to_vector": to_vector}
+    out = {"moving": moving, "moving, prepared": lambda: moving(True), "moving, full build": lambda: moving(**full),
+           "standing": standing,
+           "from_vector": from_vector, "to_vector": to_vector}
+    if every > 1:
+        out[f"moving, prepared, every {every}"] = lambda: moving(True, every)
+    return out
 
 
 def figures(samples: list[tuple[float, float]]) -> dict[str, float]:
@@ -130,6 +139,9 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=10, help="rounds (the cases alternate within each)")
     parser.add_argument("--calls", type=int, default=400, help="calls per case and round")
     parser.add_argument("--horizon", type=int, default=5, help="H, steps of the forecast")
+    parser.add_argument("--every", type=int, default=1,
+                        help="also a case with a forecast every that many steps (realtime.forecast_every; "
+                             "the magnets advanced that many steps between calls)")
     parser.add_argument("--reference", type=Path, help="another version of model/realtime_corrector.py")
     parser.add_argument("--json", action="store_true", help="print a final JSON line")
     args = parser.parse_args()
@@ -141,19 +153,25 @@ def main() -> None:
         versions["reference"] = load_reference(args.reference)
     samples: dict[tuple[str, str], list[tuple[float, float]]] = {}
     with blas_threads(1):
-        plans = {name: cases(module, run, args.horizon, args.calls) for name, module in versions.items()}
+        # (the reference: the cases of one forecast a step, which every version has)
+        plans = {name: cases(module, run, args.horizon, args.calls, args.every if name == "this" else 1)
+                 for name, module in versions.items()}
+        names = list(plans["this"])
         for _ in range(max(1, args.rounds)):
-            for case in CASES:
+            for case in names:
                 for name, plan in plans.items():
-                    samples.setdefault((name, case), []).extend(plan[case]())
+                    if case in plan:
+                        samples.setdefault((name, case), []).extend(plan[case]())
     med = {key: figures(value) for key, value in samples.items()}
     print(f"n = {run.vehicle.count} magnets at {run.speeds[0]:g} m/s, H = {args.horizon}, dt = {run.dt * 1e3:g} ms; "
           f"{max(1, args.rounds)} rounds x {args.calls} calls per case (µs per call)")
-    print(f"{'case':>20} {'version':>10} {'CPU med':>9} {'CPU mean':>9} {'CPU p99':>9} {'wall med':>9}")
-    for case in CASES:
+    print(f"{'case':>28} {'version':>10} {'CPU med':>9} {'CPU mean':>9} {'CPU p99':>9} {'wall med':>9}")
+    for case in names:
         for name in versions:
+            if (name, case) not in med:
+                continue
             m = med[(name, case)]
-            print(f"{case:>20} {name:>10} {m['cpu_us']:>9.1f} {m['cpu_mean_us']:>9.1f} {m['cpu_p99_us']:>9.1f} "
+            print(f"{case:>28} {name:>10} {m['cpu_us']:>9.1f} {m['cpu_mean_us']:>9.1f} {m['cpu_p99_us']:>9.1f} "
                   f"{m['wall_us']:>9.1f}")
     if "reference" in versions:
         for case in CASES:

@@ -83,3 +83,40 @@ def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1}, s["rejected_by_reason"]
     assert s["plans"] == 1 and s["plan_steps"] == 2 and s["strong_steps"] == 3 and s["steps"] == 4
+
+
+def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> None:
+    """Realtime with a forecasting controller (``msg_schemas/README.md``, ``vehicle/load_plan``):
+    a plan stamped t_s carries the loads of t_{s+1..s+h} at once (a controller that solved several
+    steps in one tick), taken as loads by stamp; one longer than ``realtime.forecast_horizon`` is
+    rejected as ``plan_length``, and one whose last row lies beyond the clock's tolerance as
+    ``stamp_ahead``, both named, and the run goes on. The guideway applies each row at its own
+    stamp."""
+    summary = tmp_path / "gw.json"
+    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}"])
+    rails = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
+    forecasts = ros.collect(JointState, topics.RAIL_FORECAST.name, sub_qos(topics.RAIL_FORECAST))
+    loads = ros.node.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
+    plans = ros.node.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
+    ros.wait_for_subscribers(loads)
+    ros.wait_for_subscribers(plans)
+    newest = wait_until(lambda: stamp_to_ns(rails[-1].header.stamp) if rails else None, 30.0, "a rail message")
+    loads.publish(_msg(newest + 20 * DT_NS, ["m"], [6.0], [SPEED], [1.0e5]))
+    wait_until(lambda: len(forecasts) > 0, 30.0, "a rail forecast once the guideway knows the magnet")
+    now = stamp_to_ns(rails[-1].header.stamp)
+    plans.publish(_msg(now + 30 * DT_NS, ["m"], [], [], [1.1e5] * 9))        # 9 rows > H = 8
+    plans.publish(_msg(now + 60_000 * DT_NS, ["m"], [], [], [1.1e5] * 2))    # 60 s ahead
+    s_ns = now + 44 * DT_NS                  # its last row 46 ms ahead: within the 50 ms tolerance
+    plans.publish(_msg(s_ns, ["m"], [], [], [1.1e5, 1.2e5]))                 # t_{s+1}, t_{s+2}
+
+    def applied(stamp_ns: int) -> list[float] | None:
+        return next((list(m.effort) for m in list(rails) if stamp_to_ns(m.header.stamp) == stamp_ns), None)
+
+    # each row is the force at its own stamp (the rail message of t_j carries the force applied at t_j)
+    assert wait_until(lambda: applied(s_ns + DT_NS), 30.0, "the step to t_{s+1}") == [1.1e5]
+    assert wait_until(lambda: applied(s_ns + 2 * DT_NS), 30.0, "the step to t_{s+2}") == [1.2e5]
+    assert applied(s_ns) == [1.0e5]
+    assert procs.stop(guideway) == 0, ros.log_of(guideway)
+    s = json.loads(summary.read_text())
+    assert s["rejected_by_reason"] == {"plan_length": 1, "stamp_ahead": 1}, s["rejected_by_reason"]
+    assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1, s

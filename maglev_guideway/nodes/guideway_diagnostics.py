@@ -59,6 +59,10 @@ class GuidewayDiagnostics:
                        lateness_by_minute=lat.by_period())
             if self._rt_cpu_start is not None and steps:    # the loop's thread: steps and callbacks
                 out["realtime_cpu_us_per_step"] = 1e6 * (time.thread_time() - self._rt_cpu_start) / steps
+            if len(self._rt_strong_cpu) == 2 and self._rt_strong_cpu[1][0] > self._rt_strong_cpu[0][0]:
+                # from the first strong step to the latest: the loop while a forecasting controller is on
+                (k0, c0), (k1, c1) = self._rt_strong_cpu
+                out["strong_cpu_us_per_step"] = 1e6 * (c1 - c0) / (k1 - k0)
         if self._cb_count:
             out["loads_callback_us"] = 1e6 * self._cb_time / self._cb_count
         if steps and self.mode == "lockstep":

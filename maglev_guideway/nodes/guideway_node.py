@@ -84,7 +84,7 @@ from .guideway_params import ALL_PARAMS, NODE_NAME, NODE_PARAMS, RUNTIME
 from .params import declare, model_params
 from .schedule import LatenessLog, LockstepGate, RealtimeSchedule, Verdict
 from .visuals import profile_cloud, profile_markers
-from .wire import JointStateDecoder, JointStateEncoder, PredictionEncoder, encode_clock, header_stamp_ns
+from .wire import JointStateData, JointStateDecoder, JointStateEncoder, PredictionEncoder, encode_clock, header_stamp_ns
 
 
 class GuidewayNode(GuidewayDiagnostics, Node):
@@ -184,6 +184,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._cb_count = 0
         self._cb_start = 0.0
         self._rt_cpu_start: float | None = None   # thread CPU time (s) when the realtime loop began
+        #: realtime, a forecasting controller: (step, thread CPU s) at the first and the latest strong step
+        self._rt_strong_cpu: list[tuple[int, float]] = []
         self._request_time = 0.0     # s from the start of a step to the request published
 
         def publisher(kind: Any, entry: topics.Topic) -> Any:
@@ -199,7 +201,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             slot.subscription = self.create_subscription(
                 JointState, slot.topic(topics.MAGNET_LOADS.name), functools.partial(self._on_answer, self._handle_loads, slot),
                 sub_qos(topics.MAGNET_LOADS), raw=True)
-            if self.mode == "lockstep" and self._forecaster is not None:
+            if self._forecaster is not None:      # lockstep: a plan answers a forecast; realtime: loads of several steps
                 slot.plan_subscription = self.create_subscription(
                     JointState, slot.topic(topics.LOAD_PLAN.name), functools.partial(self._on_answer, self._handle_plan, slot),
                     sub_qos(topics.LOAD_PLAN), raw=True)
@@ -404,6 +406,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         msg = self._plan_decoder.decode(data)
         stamp_ns = msg.stamp_ns
         plan = topics.LOAD_PLAN.name
+        if self.mode == "realtime":
+            return self._realtime_plan(slot, msg)
         with self._lock:
             now_ns = self._t_ns(self.sim.k)
             if stamp_ns < now_ns or (stamp_ns == now_ns and slot.answered):
@@ -426,6 +430,37 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self.counters["plans"] += 1
             if not self.paused:
                 self._lockstep_step()
+
+    def _realtime_plan(self, slot: VehicleSlot, msg: JointStateData) -> None:
+        """Realtime, a forecasting controller: a ``vehicle/load_plan`` stamped t_s is its loads of
+        t_{s+1..s+h} at once (a controller that advanced several steps in one tick), each row
+        added to the loads by stamp (:class:`~maglev_guideway.model.realtime_corrector.LoadPlan`)
+        as if it had come as its own ``magnet_loads``. Checked as a whole by ``validate_plan``
+        against the magnets the guideway steps, up to ``realtime.forecast_horizon`` rows; its last
+        row may not be stamped ahead of the clock (``stamp_ahead``). The rows may fill in stamps
+        before the newest loads (the two topics are not ordered with each other)."""
+        stamp_ns, plan = msg.stamp_ns, topics.LOAD_PLAN.name
+        with self._lock:
+            names = slot.current.names or (slot.held[0].names if slot.held is not None else ())
+            forces, reason, text = validate_plan(msg.name, msg.effort, names, self.forecast_horizon, self.limits)
+            if forces is None:
+                self._reject(reason, text, stamp_ns, plan)
+                return
+            now_ns = self.get_clock().now().nanoseconds
+            last_ns = stamp_ns + len(forces) * self.dt_ns
+            if last_ns > now_ns + seconds_to_ns(self.cfg["realtime.stamp_tolerance_s"]):
+                self._reject("stamp_ahead", f"its last row, stamped {last_ns / 1e9:.6f} s, is ahead of the realtime "
+                             f"clock {now_ns / 1e9:.6f} s by more than realtime.stamp_tolerance_s = "
+                             f"{self.cfg['realtime.stamp_tolerance_s']:g} s", stamp_ns, plan)
+                return
+            first = round((stamp_ns - self._rt_origin_ns) / self.dt_ns) + 1
+            for j, row in enumerate(forces):
+                self._plan.add(first + j, row)
+            if last_ns > slot.gate.last_accepted_ns:
+                slot.gate.accepted(last_ns)
+            slot.last_loads_wall = time.monotonic()
+            self.counters["accepted"] += 1
+            self.counters["plans"] += 1
 
     # ------------------------------------------------------------------ lockstep
     def _t_ns(self, k: int) -> int:
@@ -776,6 +811,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             self.counters["late_loads"] += self._plan.held - late
             slot.current = self.sim.step_strong(current, end)
             self.counters["strong_steps"] += 1
+            self._rt_strong_cpu[min(len(self._rt_strong_cpu), 1):] = [(self.sim.k, time.thread_time())]
         stamp_ns = self._stepped()
         if slot.current.names and (self.sim.k % self.forecast_every == 0 or self._forecast_due):
             forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,

@@ -170,6 +170,8 @@ class VehicleNode(Node):
         if self._predictor is not None:
             self.sub_forecast = self.create_subscription(JointState, topics.RAIL_FORECAST.name, self._on_forecast,
                                                          sub_qos(topics.RAIL_FORECAST), raw=True)
+            # the loads of several steps solved in one tick go out as one plan (and the last as loads)
+            self.pub_plan = self.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
         if self.mode == "lockstep" and self.coupling == "strong":
             self.sub_prediction = self.create_subscription(
                 JointState, topics.RAIL_PREDICTION.name, self._on_prediction, sub_qos(topics.RAIL_PREDICTION),
@@ -611,19 +613,29 @@ class VehicleNode(Node):
         # L steps ahead of the guideway's step now, but never beyond what the forecast covers (a
         # guideway that fell behind its schedule: the vehicle then keeps the guideway's pace).
         # Sent: the loads of the target, and of the steps before it that are still L ahead of
-        # the guideway's step now (after a vehicle step that came late); the others are caught up
+        # the guideway's step now, at most its schedule's and its newest rail's plus the time
+        # since (after a vehicle step that came late, or a forecast that lifted the cap); the
+        # others are caught up
+        assert self._latest_rail_ns is not None and self._latest_rail_wall is not None
+        guideway_step = min(now_step, round((self._latest_rail_ns - self._origin_ns) / self.dt_ns)
+                            + int((time.monotonic() - self._latest_rail_wall) / self.dt))
         target = self._predictor.target(now_step, m, forecast.horizon)
         try:
             sent = self._predictor.advance(self.model, forecast, m, target,
-                                           send_after=now_step + self.lead_steps - 1)
+                                           send_after=guideway_step + self.lead_steps - 1)
         except RuntimeError as exc:               # the strong step did not converge
             return self._fail(f"realtime strong coupling at {self.model.time:.6f} s did not converge: {exc}")
         self.counters["steps"] = round(self.model.time / self.dt)
         self.counters["late_forecasts"] = self._predictor.late_forecasts
-        for step, loads in sent:
+        if len(sent) > 1:   # the steps before the last at once (one message, however many)
+            before = sent[:-1]
+            self.pub_plan.publish(self._loads_encoder.encode(
+                self._origin_ns + (before[0][0] - 1) * self.dt_ns, self.names, (), (),
+                np.concatenate([loads.force for _, loads in before])))
+        if sent:
+            step, loads = sent[-1]
             stamp_ns = self._origin_ns + step * self.dt_ns
             self._publish(stamp_ns, loads.position, loads.velocity, loads.force)
-        if sent:
             self._publish_vehicle_state(stamp_ns)
         else:   # no newer forecast: the last loads again, now and then (the guideway must not time them out)
             self._keep_alive()
