@@ -3,7 +3,7 @@ ping-pong of the same message sizes and executor, measured in the same run; and 
 mode at 1 kHz (fraction of steps published, lateness).
 
     python bench/cosim_rate.py [--steps 5000] [--roundtrips 5000] [--repeats 3] [--ems-steps 2000]
-                               [--clock-rate HZ] [--one-step] [--realtime-s 5] [--json]
+                               [--clock-rate HZ] [--one-step] [--train-steps N] [--realtime-s 5] [--json]
 
 The shipping nodes run with their default configuration (config/guideway.yaml defaults,
 config/vehicle.yaml, open-loop vehicle). The ping-pong echoes rclpy JointState message objects
@@ -26,6 +26,10 @@ beside the transport's.
 ``clock.rate``; otherwise /clock goes out with every request), side by side: ``ems_clock_rate_*``.
 ``--one-step``: after each EMS run one more with ``lockstep.horizon`` 1 (one exchange a step:
 the rail prediction and one answer per step), side by side: ``ems_one_step_*``.
+``--train-steps N``: after each EMS run the 3-car EMS train (config/vehicle_ems_train.yaml, 30
+magnets) over 5 jointed spans, with the shipped horizon (its forecast capped to 5 steps to fit
+one message) and then with ``lockstep.horizon`` 1, side by side: ``train_lockstep_*``,
+``train_one_step_*``.
 
 Beside each rate, each node's process CPU time per step over its run (``guideway_cpu_us_per_step``,
 ``vehicle_cpu_us_per_step``, and the ``ems_`` twins; medians: every thread of the process, DDS's
@@ -131,11 +135,11 @@ def pingpong(env: dict[str, str], roundtrips: int, magnets: int, executor_kind: 
 
 def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
              vehicle_config: Path = CONFIG / "vehicle.yaml", clock_rate: float = 0.0,
-             horizon: int | None = None) -> dict:
+             horizon: int | None = None, spans: int = 1) -> dict:
     """Lockstep steps/s of the two nodes (the guideway's own count from first to last step);
     the EMS car (``vehicle_config=config/vehicle_ems.yaml``) runs strongly coupled at 1 ms;
     ``clock_rate``: the guideway's clock.rate (Hz of sim time; 0 = /clock every step);
-    ``horizon``: its lockstep.horizon (None: the default)."""
+    ``horizon``: its lockstep.horizon (None: the default); ``spans``: jointed spans."""
     from maglev_guideway.vehicle import load_vehicle_params
 
     summary, vehicle_summary = work / "lockstep.json", work / "lockstep_vehicle.json"
@@ -143,7 +147,8 @@ def lockstep(env: dict[str, str], steps: int, work: Path, executor_kind: str,
     end = vparams.start_position + vparams.speed * steps * 1e-3 + 1e-6
     guideway = procs.start(procs.node_command("guideway_node", [
         "-p", f"summary_path:={summary}", "-p", f"executor:={executor_kind}",
-        "-p", f"load.length:={vparams.magnets.length!r}", "-p", f"clock.rate:={clock_rate!r}"]
+        "-p", f"load.length:={vparams.magnets.length!r}", "-p", f"clock.rate:={clock_rate!r}",
+        "-p", f"spans:={spans}"]
         + ([] if horizon is None else ["-p", f"lockstep.horizon:={horizon}"])), env, work / "gw.log")
     vehicle = procs.start(procs.node_command("vehicle_node", [
         "--params-file", str(vehicle_config), "-p", f"executor:={executor_kind}",
@@ -201,6 +206,10 @@ def main() -> int:
                         "guideway's clock.rate at this many Hz (sim time), reported as ems_clock_rate_* (0 = skip)")
     parser.add_argument("--one-step", action="store_true", help="after each EMS run, one more with "
                         "lockstep.horizon 1 (one exchange a step), reported as ems_one_step_*")
+    parser.add_argument("--train-steps", type=int, default=0,
+                        help="after each EMS run, the 3-car EMS train (config/vehicle_ems_train.yaml) over 5 "
+                             "jointed spans for this many steps, with the shipped lockstep.horizon and then "
+                             "with 1, side by side (default 0: skip)")
     parser.add_argument("--realtime-s", type=float, default=5.0, help="realtime run length, s (0 = skip)")
     parser.add_argument("--executor", default="events", choices=("events", "single"))
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
@@ -214,7 +223,7 @@ def main() -> int:
     with procs.allocate_domain_id() as lease:
         env = procs.ros_env(lease.domain_id)
         raws = [pingpong(env, args.roundtrips, 1, args.executor)]
-        locks, ems_runs, clocked_runs, one_step_runs = [], [], [], []
+        locks, ems_runs, clocked_runs, one_step_runs, train_runs, train_one_runs = [], [], [], [], [], []
         for _ in range(repeats):
             locks.append(lockstep(env, args.steps, work, args.executor))
             if args.ems_steps > 0:      # right after the open-loop run it is compared with
@@ -225,6 +234,11 @@ def main() -> int:
                 if args.one_step:           # and the same with one exchange a step
                     one_step_runs.append(lockstep(env, args.ems_steps, work, args.executor,
                                                   CONFIG / "vehicle_ems.yaml", horizon=1))
+            if args.train_steps > 0:
+                train = CONFIG / "vehicle_ems_train.yaml"
+                train_runs.append(lockstep(env, args.train_steps, work, args.executor, train, spans=5))
+                train_one_runs.append(lockstep(env, args.train_steps, work, args.executor, train, horizon=1,
+                                               spans=5))
             raws.append(pingpong(env, args.roundtrips, 1, args.executor))
         serialized = pingpong(env, args.roundtrips, 1, args.executor, serialized=True)
         rt = realtime(env, args.realtime_s, work) if args.realtime_s > 0 else {}
@@ -256,6 +270,13 @@ def main() -> int:
         result.update(ems_clock_rate_hz=args.clock_rate, **_side_by_side("ems_clock_rate", clocked_runs, ems_runs))
     if one_step_runs:
         result.update(_side_by_side("ems_one_step", one_step_runs, ems_runs))
+    if train_runs:
+        result.update(train_lockstep_steps_per_s=statistics.median(run["steps_per_s"] for run in train_runs),
+                      train_lockstep_runs_steps_per_s=[run["steps_per_s"] for run in train_runs],
+                      train_plans=train_runs[-1].get("plans"), train_plan_steps=train_runs[-1].get("plan_steps"),
+                      train_guideway_cpu_us_per_step=_median_of(train_runs, "process_cpu_us_per_step"),
+                      train_vehicle_cpu_us_per_step=_median_of(train_runs, "vehicle_process_cpu_us_per_step"),
+                      **_side_by_side("train_one_step", train_one_runs, train_runs))
     if rt:
         result.update(realtime_steps=rt["steps"], realtime_published_fraction=rt["published_fraction"],
                       realtime_lateness_p50_ms=rt["lateness_p50_ms"], realtime_lateness_p99_ms=rt["lateness_p99_ms"],

@@ -87,7 +87,7 @@
       horizon: 10                  # steps per exchange with a controller on guideway/rail_forecast (1..20): the
                                    # exact rail forecast of H steps with each request, the H steps' loads at
                                    # once (vehicle/load_plan); the same steps as H exchanges of one; 1 = one
-                                   # exchange a step (rail_prediction). One vehicle, exact, one span
+                                   # exchange a step (rail_prediction). One vehicle, exact
     realtime:
       load_timeout_s: 0.1          # s, runtime; no loads for this long: zero load + warning
       max_lag_s: 0.5               # s, runtime; further behind schedule: skip ahead (counted) instead of catching up

@@ -77,6 +77,32 @@ def test_strong_lockstep_ems_cosim_at_1ms_equals_the_monolithic_run(tmp_path, ho
     assert s["rail_at_12.000_peak_m"] > 0.003        # the car did load the span
 
 
+def test_strong_lockstep_train_over_jointed_spans_takes_load_plans_and_equals_the_monolithic_run():
+    """The 3-car EMS train (30 magnets) over three jointed spans in lockstep with load plans: the
+    rail forecast over the line is the sum of the spans' (model/line_forecast.py), capped to a
+    horizon whose message fits (5 steps for 30 magnets). Every step after the first comes from a
+    plan, and the run is the monolithic one (``simulate``) to rounding in every span's peaks and
+    the gap figures (1e-12, as the single car's above)."""
+    vparams = load_vehicle_params(CONFIG / "vehicle_ems_train.yaml")
+    out, s = cosim("--vehicle-config", str(CONFIG / "vehicle_ems_train.yaml"), "--set", "spans=3",
+                   "--vehicle-set", "end_position=40.0")
+    assert out.returncode == 0, out.stderr
+    assert s["status_ok"] and s["rejected"] == 0 and s["plan_steps"] == s["steps"] - 1, s
+    assert s["plan_steps"] <= 5 * s["plans"]                       # the capped horizon
+    from dataclasses import replace
+    run = run_coupled(load_config(None, ["spans=3", "load.length=1.2"]),
+                      replace(vparams, end_position=40.0))
+    mono = run.summary
+    assert s["steps"] == mono["steps"]
+    for peak in mono["span_peaks"]:
+        mid = f"{24.0 * (peak['span'] - 0.5):.3f}"
+        assert s[f"bridge_at_{mid}_peak_m"] == pytest.approx(peak["bridge_mid_peak_m"], rel=1e-12), mid
+        assert s[f"rail_at_{mid}_peak_m"] == pytest.approx(peak["rail_mid_peak_m"], rel=1e-12), mid
+    for key in ("max_gap_deviation_m", "min_gap_m", "max_gap_m"):
+        assert s[key] == pytest.approx(mono[key], rel=1e-12), key
+    assert mono["span_peaks"][1]["bridge_mid_peak_m"] > 0.003           # the train loaded span 2
+
+
 def test_explicit_coupling_is_refused_at_1ms_and_a_rejected_answer_ends_the_run():
     """The EMS dt rule lives with the controller: the explicit lockstep needs dt <= 0.25 ms (its
     map grows at about 20/s at 1 ms), so cosim refuses it, naming the key. And loads the

@@ -10,7 +10,8 @@ import pytest
 
 from maglev_guideway.model import load_config
 from maglev_guideway.model.interface import InterfaceJacobian
-from maglev_guideway.model.realtime_corrector import RailForecast, RailForecaster, vector_size
+from maglev_guideway.model.realtime_corrector import (MAX_FORECAST_NUMBERS, RailForecast, RailForecaster, capped_horizon,
+                                                      vector_size)
 from maglev_guideway.studies.coupled import CoupledRun
 from maglev_guideway.vehicle import VehicleModel
 
@@ -287,3 +288,12 @@ def test_a_prepared_track_is_the_forecast_made_later(ahead: int) -> None:
     else:
         for name in ("rail", "rate", "sensitivity", "rate_sensitivity", "position"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+def test_the_horizon_sent_fits_one_message() -> None:
+    """capped_horizon: the shipped car's forecasts go out whole (10 magnets: H = 10, 11 110
+    numbers); the 3-car train's (30 magnets) over at most 5 steps, the most that fit."""
+    assert capped_horizon(10, 10) == 10 and capped_horizon(10, 8) == 8
+    assert capped_horizon(30, 10) == 5
+    assert vector_size(30, 5) <= MAX_FORECAST_NUMBERS < vector_size(30, 6)
+    assert capped_horizon(1000, 3) == 1 and capped_horizon(30, 1) == 1

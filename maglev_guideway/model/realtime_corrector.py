@@ -98,7 +98,8 @@ from .interface import InterfaceJacobian, RailPrediction
 from .rail import RailUnderMagnets, with_irregularity
 from .structure import FloatArray, loaded_coordinates
 
-__all__ = ["ForecastSteps", "LoadPlan", "RailForecast", "RailForecaster", "constitutive_end_force", "vector_size"]
+__all__ = ["MAX_FORECAST_NUMBERS", "ForecastSteps", "LoadPlan", "RailForecast", "RailForecaster", "capped_horizon",
+           "constitutive_end_force", "vector_size"]
 
 
 @dataclass(frozen=True)
@@ -294,6 +295,21 @@ def vector_size(count: int, horizon: int) -> int:
     n + 2 (H+1) n + H (H+1) n²."""
     n, big = int(count), int(horizon)
     return n + 2 * (big + 1) * n + big * (big + 1) * n * n
+
+
+#: Numbers at most in one forecast message (256 KiB of float64). A lockstep forecast of the
+#: 3-car train (30 magnets) over 10 steps is 99 690 numbers, 797 KB: over loopback DDS it was lost
+#: at every resend and the exchange stalled; 27 390 (H = 5, 219 KB) went through every time.
+MAX_FORECAST_NUMBERS = 32_768
+
+
+def capped_horizon(count: int, horizon: int) -> int:
+    """The horizon a forecast of ``count`` magnets is sent with: the largest h ≤ ``horizon`` whose
+    :meth:`RailForecast.to_vector` holds at most :data:`MAX_FORECAST_NUMBERS` numbers (at least 1)."""
+    h = max(1, int(horizon))
+    while h > 1 and vector_size(count, h) > MAX_FORECAST_NUMBERS:
+        h -= 1
+    return h
 
 
 @functools.lru_cache(maxsize=64)

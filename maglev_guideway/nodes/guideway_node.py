@@ -26,8 +26,9 @@ Modes:
   (throttled); after ``lockstep.timeout_s`` the ``lockstep.timeout_policy`` applies: ``wait``
   keeps waiting, ``hold`` takes one step with the last loads (moved at their speed) per timeout.
   With ``lockstep.horizon`` H > 1 and a controller on ``guideway/rail_forecast`` (one vehicle,
-  exact stepper, one span) the request goes out with the forecast of H steps (beside the
-  one-step prediction, for its own subscribers), and an answer may be a ``vehicle/load_plan`` of
+  exact stepper; over a line of jointed spans the sum of the spans' forecasts) the request goes
+  out with the forecast of H steps (fewer where it would not fit one message: a train), beside the
+  one-step prediction, for its own subscribers, and an answer may be a ``vehicle/load_plan`` of
   up to H steps' forces, stepped (and recorded step by step) before the next request
   (:meth:`GuidewayNode._plan_steps`).
 Several vehicles (parameter ``vehicles``, :mod:`.fleet`): the topics above are per vehicle, under
@@ -76,7 +77,8 @@ from ..model import ConfigError, GuidewayLine, from_flat, to_flat
 from . import recording
 from .common import (RunClock, ThrottledLog, deliverable_publishers, guarded, ns_to_stamp, pub_qos, publishers_text, run_node,
                      seconds_to_ns, sub_qos)
-from ..model.realtime_corrector import LoadPlan, RailForecaster
+from ..model.line_forecast import rail_forecaster
+from ..model.realtime_corrector import LoadPlan, capped_horizon, vector_size
 from .fleet import VehicleSlot, check_vehicles, join, prediction_subset, slices, split
 from .guideway_core import NO_MAGNETS, GuidewaySim, Limits, MagnetSet, ProbePeaks, validate_loads, validate_plan
 from .guideway_diagnostics import GuidewayDiagnostics
@@ -147,19 +149,18 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                               "realtime.forecast_horizon")
         #: lockstep: steps per exchange with a forecasting controller (1: an exchange a step)
         self.lockstep_horizon: int = values["lockstep.horizon"]
-        # realtime, or lockstep with a horizon; one vehicle, exact stepper, one span (the forecast
-        # reads one segment's operators; not yet over a line of several): the rail forecast for a
-        # controller that subscribes
+        # realtime, or lockstep with a horizon; one vehicle, exact stepper (a line of jointed spans:
+        # the sum of the spans' forecasts): the rail forecast for a controller that subscribes
         forecasting = self.mode == "realtime" or self.lockstep_horizon > 1
-        self._forecaster = (RailForecaster(self.sim.interface)
-                            if forecasting and not self._multi and self.sim.interface.exact
-                            and self.sim.line.segments == 1 else None)
+        self._forecaster = (rail_forecaster(self.sim.interface)
+                            if forecasting and not self._multi and self.sim.interface.exact else None)
         if self.mode == "lockstep" and self.lockstep_horizon > 1 and self._forecaster is None:
             self.get_logger().info(
-                f"lockstep.horizon = {self.lockstep_horizon}: the lockstep rail forecast needs one vehicle, "
-                "integrator.method exact and one span; exchanging once a step (rail_prediction)")
+                f"lockstep.horizon = {self.lockstep_horizon}: the lockstep rail forecast needs one vehicle "
+                "and integrator.method exact; exchanging once a step (rail_prediction)")
         self._plan = LoadPlan()
         self._forecast_due = True       # realtime: forecast at the next step (the first; after a timeout, a reset)
+        self._capped_said: set[tuple[str, int]] = set()    # (horizon key, magnets) whose cap was logged
         self._prefixes = [s.namespace for s in self.slots] if self._multi else None
         self._request_wall = time.monotonic()       # when the current request was first published
         self._last_resend = time.monotonic()
@@ -548,6 +549,19 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._publish_outputs(self._stamp_ns(self.sim.k))
         self._prepare_next_forecast()
 
+    def _sent_horizon(self, horizon: int, key: str) -> int:
+        """``horizon``, or less where the forecast of the vehicle's magnets would not fit one message
+        (:func:`~maglev_guideway.model.realtime_corrector.capped_horizon`; said once per magnet count)."""
+        n = len(self.slots[0].current.names)
+        sent = capped_horizon(n, horizon)
+        if sent < horizon and (key, n) not in self._capped_said:
+            self._capped_said.add((key, n))
+            self.get_logger().info(
+                f"{key} = {horizon}: the rail forecast of {n} magnets over {horizon} steps would be "
+                f"{8 * vector_size(n, horizon) / 1e3:.0f} kB; sending {sent} steps "
+                f"({8 * vector_size(n, sent) / 1e3:.0f} kB), the most one message carries reliably")
+        return sent
+
     def _publish_forecast(self, stamp_ns: int) -> bool:
         """Lockstep with ``lockstep.horizon`` H > 1: ``guideway/rail_forecast`` of t_k over H steps
         to a controller that subscribes (one vehicle, magnets known); its stamp and horizon are
@@ -559,7 +573,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         if (self._forecaster is None or self.mode != "lockstep" or not slot.current.names
                 or slot.forecast_pub.get_subscription_count() == 0):
             return False
-        horizon = self.lockstep_horizon
+        horizon = self._sent_horizon(self.lockstep_horizon, "lockstep.horizon")
         forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,
                                              horizon)
         slot.forecast_bytes = slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names, forecast.to_vector())
@@ -569,7 +583,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
 
     def _prepare_next_forecast(self) -> None:
         """After a lockstep forecast went out: build the magnet-dependent part of the next one
-        (:meth:`RailForecaster.prepare_track`, for the magnets where the plan's steps will have
+        (``prepare_track`` of its forecaster, for the magnets where the plan's steps will have
         moved them, the same floats) while the controller solves the plan; the forecast then
         adds only the free response. A shorter plan (the run ends) builds it afresh."""
         slot = self.slots[0]
@@ -815,7 +829,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         stamp_ns = self._stepped()
         if slot.current.names and (self.sim.k % self.forecast_every == 0 or self._forecast_due):
             forecast = self._forecaster.forecast(slot.current.position, slot.current.velocity, slot.current.force,
-                                                 self.forecast_horizon)
+                                                 self._sent_horizon(self.forecast_horizon, "realtime.forecast_horizon"))
             slot.forecast_pub.publish(slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names,
                                                                            forecast.to_vector()))
             self._forecast_due = False

@@ -60,7 +60,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "guideway/rail_forecast (vehicle_node with coupling strong): the guideway publishes the exact rail "
               "forecast of the next H steps with each request and takes the controller's loads of those steps at "
               "once (vehicle/load_plan); the same steps as H exchanges of one step. 1: one exchange a step "
-              "(rail_prediction). Needs one vehicle, integrator.method exact and one span (else one a step)",
+              "(rail_prediction). Needs one vehicle and integrator.method exact (else one a step)",
               1, 20),
     NodeParam("realtime.load_timeout_s", 0.1, "s", "realtime: without new loads for this long the "
               "node applies zero load and warns", 0.001, 3600.0, runtime=True),
