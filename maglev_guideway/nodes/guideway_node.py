@@ -168,7 +168,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self._state_bytes = b""                        # the current rail under all magnets (CDR), as recorded
         self._state_stamp_ns = 0
         self._clock_bytes = b""
-        self._union_encoder = JointStateEncoder(self.frame_id)      # several vehicles: what is recorded
+        self._union_encoder = JointStateEncoder(self.frame_id)      # loads recorded as built here (vehicles' union, plan rows)
         self._union_prediction_encoder = PredictionEncoder(self.frame_id)
         self._probe_encoder = JointStateEncoder(self.frame_id)
         self._loads_decoder = JointStateDecoder()
@@ -439,7 +439,8 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         as if it had come as its own ``magnet_loads``. Checked as a whole by ``validate_plan``
         against the magnets the guideway steps, up to ``realtime.forecast_horizon`` rows; its last
         row may not be stamped ahead of the clock (``stamp_ahead``). The rows may fill in stamps
-        before the newest loads (the two topics are not ordered with each other)."""
+        before the newest loads (the two topics are not ordered with each other). Recorded as
+        one ``magnet_loads`` per row (the magnets moved to its stamp), as a lockstep plan is."""
         stamp_ns, plan = msg.stamp_ns, topics.LOAD_PLAN.name
         with self._lock:
             names = slot.current.names or (slot.held[0].names if slot.held is not None else ())
@@ -457,6 +458,12 @@ class GuidewayNode(GuidewayDiagnostics, Node):
             first = round((stamp_ns - self._rt_origin_ns) / self.dt_ns) + 1
             for j, row in enumerate(forces):
                 self._plan.add(first + j, row)
+            if self.recorder is not None and slot.held is not None:   # each row as that step's loads
+                held, held_ns = slot.held
+                for j, row in enumerate(forces, start=1):
+                    at = held.advanced((stamp_ns + j * self.dt_ns - held_ns) / 1e9)
+                    self._record_union_loads([MagnetSet(at.names, at.position, at.velocity, row)],
+                                             stamp_ns + j * self.dt_ns)
             if last_ns > slot.gate.last_accepted_ns:
                 slot.gate.accepted(last_ns)
             slot.last_loads_wall = time.monotonic()

@@ -136,7 +136,7 @@ class VehicleNode(Node):
                            if self.mode == "realtime" and self.coupling == "strong" else None)
         self._forecast_raw: bytes | None = None
         self._forecast: tuple[RailForecast, int] | None = None
-        self._forecast_ages: Counter[int] = Counter()    # realtime, strong: steps from the newest forecast, a tick
+        self._forecast_ages: Counter[int] = Counter()    # realtime, strong: the newest forecast's age (steps) at each tick
         self._forecast_decoder = JointStateDecoder()
         self._last_publish_wall = 0.0        # steady clock of the last loads published
         self._last_loads = b""          # the last answer (CDR), repeated for a re-sent request
