@@ -87,8 +87,11 @@ def cases(module: ModuleType, run: CoupledRun, horizon: int, calls: int,
             c0, w0 = clock(), wall()
             forecaster.forecast(x, v, f, horizon)
             out.append((clock() - c0, wall() - w0))
-            if prepare is not None:
-                prepare(steps) if steps > 1 else prepare()
+            if prepare is not None:         # (a reference's prepare may take no argument)
+                if steps > 1:
+                    prepare(steps)
+                else:
+                    prepare()
             for _ in range(steps):
                 x = x + v * dt
         return out

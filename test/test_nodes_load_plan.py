@@ -37,16 +37,23 @@ def _msg(stamp_ns: int, names: list[str], position: list[float], velocity: list[
     return msg
 
 
-def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_path) -> None:
-    summary = tmp_path / "gw.json"
-    guideway = ros.start("guideway_node", ["-p", "lockstep.horizon:=3", "-p", f"summary_path:={summary}"])
-    requests = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
+def _controller(ros) -> tuple[list, list, object, object]:
+    """The test's controller: what it collects of the guideway (rail_at_magnets, rail_forecast)
+    and its two publishers (magnet_loads, load_plan), each matched."""
+    rails = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
     forecasts = ros.collect(JointState, topics.RAIL_FORECAST.name, sub_qos(topics.RAIL_FORECAST))
-    predictions = ros.collect(JointState, topics.RAIL_PREDICTION.name, sub_qos(topics.RAIL_PREDICTION))
     loads = ros.node.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
     plans = ros.node.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
     ros.wait_for_subscribers(loads)
     ros.wait_for_subscribers(plans)
+    return rails, forecasts, loads, plans
+
+
+def test_a_load_plan_steps_the_forecast_rail_and_a_bad_one_is_rejected(ros, tmp_path) -> None:
+    summary = tmp_path / "gw.json"
+    guideway = ros.start("guideway_node", ["-p", "lockstep.horizon:=3", "-p", f"summary_path:={summary}"])
+    predictions = ros.collect(JointState, topics.RAIL_PREDICTION.name, sub_qos(topics.RAIL_PREDICTION))
+    requests, forecasts, loads, plans = _controller(ros)
     ros.wait_for_publishers(topics.RAIL_FORECAST.name)
 
     def request(stamp_ns: int) -> JointState:
@@ -94,12 +101,7 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     stamp."""
     summary = tmp_path / "gw.json"
     guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}"])
-    rails = ros.collect(JointState, topics.RAIL_AT_MAGNETS.name, sub_qos(topics.RAIL_AT_MAGNETS))
-    forecasts = ros.collect(JointState, topics.RAIL_FORECAST.name, sub_qos(topics.RAIL_FORECAST))
-    loads = ros.node.create_publisher(JointState, topics.MAGNET_LOADS.name, pub_qos(topics.MAGNET_LOADS))
-    plans = ros.node.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
-    ros.wait_for_subscribers(loads)
-    ros.wait_for_subscribers(plans)
+    rails, forecasts, loads, plans = _controller(ros)
     newest = wait_until(lambda: stamp_to_ns(rails[-1].header.stamp) if rails else None, 30.0, "a rail message")
     loads.publish(_msg(newest + 20 * DT_NS, ["m"], [6.0], [SPEED], [1.0e5]))
     wait_until(lambda: len(forecasts) > 0, 30.0, "a rail forecast once the guideway knows the magnet")

@@ -309,7 +309,7 @@ class VehicleNode(Node):
     def _on_rail(self, data: bytes) -> None:
         t0 = time.perf_counter()
         with self._lock:
-            if self._predictor is not None and self._latest_rail_ns is not None and self.mode == "realtime":
+            if self._predictor is not None and self._latest_rail_ns is not None:     # (a predictor: realtime)
                 # realtime, strong: the forecast carries the rail; of the rail (every step) only the
                 # guideway's progress is read here, and the newest is decoded when a step needs it
                 self._latest_rail_raw = data
