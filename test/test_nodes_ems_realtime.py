@@ -166,13 +166,15 @@ def test_realtime_1khz_publishes_on_schedule(ros, tmp_path):
     assert s["rejected"] == 0, s
 
 
-def run_realtime_ems(ros: RosHarness, tmp_path, extra: tuple[str, ...] = (), timeout: float = 120.0) -> tuple[dict, dict]:
+def run_realtime_ems(ros: RosHarness, tmp_path, extra: tuple[str, ...] = (), timeout: float = 120.0,
+                     guideway_extra: tuple[str, ...] = ()) -> tuple[dict, dict]:
     """guideway_node and the EMS vehicle_node in realtime mode, strongly coupled on the rail
     forecast (the vehicle's default coupling for the EMS car); the vehicle runs its crossing
-    (or ``extra`` settings) and exits; returns (guideway summary, vehicle summary)."""
+    (or ``extra`` settings; ``guideway_extra``: the guideway's) and exits; returns (guideway
+    summary, vehicle summary)."""
     gw_summary, veh_summary = tmp_path / "gw.json", tmp_path / "veh.json"
     guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", "load.length:=1.2",
-                                           "-p", f"summary_path:={gw_summary}"])
+                                           "-p", f"summary_path:={gw_summary}", *guideway_extra])
     vehicle = ros.start("vehicle_node", ["--params-file", str(CONFIG / "vehicle_ems.yaml"), "-p", "mode:=realtime",
                                          "-p", f"summary_path:={veh_summary}", *extra])
     procs.wait_exit(vehicle, timeout)
@@ -192,6 +194,15 @@ def test_realtime_ems_couples_strongly_on_the_rail_forecast(ros, tmp_path):
     assert gw["strong_steps"] > 0 and gw["rejected"] == 0, gw
     # a forecast every realtime.forecast_every = 4 steps (the first as soon as the magnets are known)
     assert 0 < gw["forecasts"] <= gw["strong_steps"] // 4 + 2, gw
+
+
+def test_realtime_ems_couples_strongly_over_a_joint_of_two_spans(ros, tmp_path):
+    """Functional (any machine): over two jointed spans, the car's front crossing the joint at 24 m
+    (0.86 s into the run), the guideway forecasts the rail over the line (the sum of the spans'
+    forecasts) and steps on the vehicle's loads by their stamps, none rejected."""
+    gw, veh = run_realtime_ems(ros, tmp_path, ("-p", "duration:=1.0"), guideway_extra=("-p", "spans:=2"))
+    assert veh["coupling"] == "strong" and veh["steps"] > 0 and veh["error"] is None, veh
+    assert gw["strong_steps"] > 0 and gw["forecasts"] > 0 and gw["rejected"] == 0, gw
 
 
 @pytest.mark.timing
