@@ -36,7 +36,7 @@ from ..records import frozen_record
 from .interface import InterfaceJacobian
 from .line import LineInterface
 from .rail import RailUnderMagnets, with_irregularity
-from .realtime_corrector import AHEAD_STEPS, RailForecast, RailForecaster
+from .realtime_corrector import AHEAD_STEPS, RailForecast, RailForecaster, magnet_arrays
 
 __all__ = ["LineForecaster", "rail_forecaster"]
 
@@ -101,12 +101,6 @@ class LineForecaster:
             self._dropped_advances += fc.advances
         return groups
 
-    @staticmethod
-    def _arrays(position: ArrayLike, speed: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        x = np.ascontiguousarray(position, dtype=float).ravel()
-        v = np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), x.shape))
-        return x, v
-
     def prepare(self, steps: int = 1) -> None:
         """Each span's :meth:`~.realtime_corrector.RailForecaster.prepare`."""
         for fc in self._spans.values():
@@ -115,7 +109,7 @@ class LineForecaster:
     def prepare_track(self, position: ArrayLike, speed: ArrayLike, horizon: int) -> None:
         """Each touched span's :meth:`~.realtime_corrector.RailForecaster.prepare_track` for the
         magnets at ``position`` (m, on the line) moving at ``speed`` (m/s) over ``horizon`` steps."""
-        x, v = self._arrays(position, speed)
+        x, v = magnet_arrays(position, speed)
         for g, idx, local in self._groups(x, v, int(horizon)):
             self._span(g).prepare_track(local, v[idx], int(horizon))
 
@@ -130,7 +124,7 @@ class LineForecaster:
         if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
             raise ValueError(f"horizon = {horizon!r}; allowed: an integer >= 1 (steps)")
         big = int(horizon)
-        x, v = self._arrays(position, speed)
+        x, v = magnet_arrays(position, speed)
         f = np.array(force, dtype=float).ravel()
         if f.size != x.size:
             raise ValueError(f"force has {f.size} values for {x.size} magnets; expected one per magnet")

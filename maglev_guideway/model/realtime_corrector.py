@@ -329,6 +329,13 @@ def _wire_blocks(horizon: int) -> NDArray[np.intp]:
     return out
 
 
+def magnet_arrays(position: ArrayLike, speed: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(x, v): the magnets' centres (m) as a contiguous float64 vector, and their speeds (m/s, a
+    scalar or one per magnet) as one of the same length."""
+    x = np.ascontiguousarray(position, dtype=float).ravel()
+    return x, np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), x.shape))
+
+
 #: Default of :class:`RailForecaster`'s ``ahead``: steps of far-end operators per evaluation.
 AHEAD_STEPS = 8
 _EPS32 = 32.0 * float(np.finfo(float).eps)
@@ -604,9 +611,7 @@ class RailForecaster:
         :meth:`forecast` for exactly these magnets (the same floats), speeds and horizon only adds
         the free response. The lockstep guideway calls it after each forecast it publishes, for
         the magnets at the end of the plan it asked for, while the controller solves that plan."""
-        x = np.ascontiguousarray(position, dtype=float).ravel()
-        v = np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), x.shape))
-        self._operators(x, v, int(horizon))
+        self._operators(*magnet_arrays(position, speed), int(horizon))
 
     # ------------------------------------------------------------------ the forecast
     def forecast(self, position: ArrayLike, speed: ArrayLike, force: ArrayLike, horizon: int) -> RailForecast:

@@ -256,8 +256,9 @@ class DelayedLoop:
             return
         target = k + self.lead + 1
         if self.stall and self.tolerance is None and self.inbox is not None:
-            stalled, self._stalled = not self._stalled and self.rng.random() < self.stall, False
-            if stalled:
+            if self._stalled:                          # never two misses in a row
+                self._stalled = False
+            elif self.rng.random() < self.stall:
                 self._stalled = True
                 self.stalls += 1
                 return

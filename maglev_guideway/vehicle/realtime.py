@@ -6,9 +6,9 @@ reads left the guideway d_g steps ago (a step is dt, the guideway's grid t_k = k
 vehicle therefore computes its loads L ≥ d_v steps ahead of the guideway: at wall-clock step k
 its model is at t_{k+L}; it takes the newest rail forecast it holds, stamped t_m (m ≥ k − d_g;
 :class:`~maglev_guideway.model.realtime_corrector.RailForecast`, published by the guideway every
-step or every few), and the forces F_{m+1..k+L} it has itself sent for the steps after t_m (the plan; a stamp
-it did not send is one at which the guideway holds the force before it), and has the rail of its
-coming step exactly (the guideway is linear):
+step or every few), and the forces F_{m+1..k+L} it has itself sent for the steps after t_m (the
+plan; a stamp it did not send is one at which the guideway holds the force before it), and has
+the rail of its coming step exactly (the guideway is linear):
 
     r_{k+L}      = r̂_{m+h−1} + Σ_{j<h} S_{h−1,j} (F_{m+j} − F_m),       h = k + L + 1 − m
     r_{k+L+1}(F) = r̂_{m+h} + Σ_{j<h} S_{h,j} (F_{m+j} − F_m) + S_{h,h} (F − F_m)
@@ -32,13 +32,14 @@ The guideway may publish its forecast only every few steps (``realtime.forecast_
 horizon longer by as many steps): the vehicle reads the newest one's later rows, h grows until the
 next arrives. When the vehicle advances several steps at once (its own step was late, or a newer
 forecast lifted the horizon's cap on its lead, :meth:`RealtimePredictor.target`), every step whose
-loads are stamped after the newest step the guideway is known to have reached is solved strongly
-and its loads are sent, so that the guideway still applies them in time.
+loads are stamped after ``send_after`` (the caller's estimate of the guideway's step plus L − 1:
+loads still L steps ahead) is solved strongly and its loads are sent, so that the guideway still
+applies them in time.
 
 Catching up (at start, when the first forecast arrives, or after the vehicle fell behind the
-guideway): the steps before the lead step that end at or before the guideway's newest step are
-integrated against the forecast rail with the sensitivity set to 0 and their forces are not sent:
-the guideway holds the force it has, as the plan assumes.
+guideway): the other steps before the target are integrated against the forecast rail with the
+sensitivity set to 0 and their forces are not sent: the guideway holds the force it has, as the
+plan assumes.
 
 SI units; rail deflections, rates and forces positive DOWNWARD.
 """
