@@ -76,13 +76,14 @@ def _definitions(run: CoupledRun, reference: InterfaceJacobian, x: np.ndarray, v
             omega = phi @ omega + g0 @ (u[h - 1] @ f) + g1 @ (u[h] @ f)
         offset = run.interface.offset(xs[h], v)
         rail[h], rate[h] = rows[h][0] @ omega + offset[0], rows[h][1] @ omega + offset[1]
-    return RailForecast(time=run.stepper.time, dt=dt, force=f, rail=rail, rate=rate, sensitivity=s,
+    return RailForecast.from_dense(time=run.stepper.time, dt=dt, force=f, rail=rail, rate=rate, sensitivity=s,
                         rate_sensitivity=sv, position=xs)
 
 
 @pytest.mark.parametrize(("big", "ahead", "irregularity", "prepare", "every"),
                          [(5, 8, False, False, 1), (5, 8, False, True, 1), (1, 3, True, False, 1), (3, 1, True, True, 1),
-                          (8, 8, False, True, 4), (7, 3, True, False, 3), (4, 8, False, True, 4)])
+                          (8, 8, False, True, 4), (7, 3, True, False, 3), (4, 8, False, True, 4),
+                          (5, 8, False, True, 5)])
 def test_incremental_equals_the_full_build_over_a_moving_run(big: int, ahead: int, irregularity: bool,
                                                              prepare: bool, every: int) -> None:
     """300 steps of the car's ten magnets from the end of the span (the front footprint crosses
@@ -90,8 +91,8 @@ def test_incremental_equals_the_full_build_over_a_moving_run(big: int, ahead: in
     at step 150 the speed drops (a full build), from then on the magnets are placed as x_c + v·k dt
     instead of advanced as x + v·dt (equal to rounding: the compared path). ``prepare``: the far
     ends evaluated after each forecast (RailForecaster.prepare) instead of inside it. ``every``: a
-    forecast every that many steps (realtime.forecast_every: the track advances by several steps
-    at once)."""
+    forecast every that many steps (realtime.forecast_every, or a lockstep plan of H steps: the
+    track advances by several steps at once, each far end evaluated once)."""
     run = _guideway(*(("irregularity.type=harmonic",) if irregularity else ()))
     assert (run.interface.irregularity is not None) is irregularity
     span = run.guideway.span_length
@@ -133,6 +134,8 @@ def test_incremental_equals_the_full_build_over_a_moving_run(big: int, ahead: in
     # change of speed; every other call advanced the track by ``every`` steps
     jumps = every if every <= ahead else 0
     assert (incremental.builds, incremental.advances) == ((2, (calls - 2) * every) if jumps else (calls, 0))
+    if jumps:    # each far end evaluated once (H a build, then ``ahead`` at a time): none evaluated twice
+        assert incremental.far_end_steps <= 2 * (big + ahead) + incremental.advances, incremental.far_end_steps
     assert full.builds == calls and full.advances == 0
     assert np.sum(x - 0.6 > span) >= 6 and np.any(x + 0.6 < span)
     # a forecast kept from an earlier step is not touched by the later ones
@@ -175,15 +178,15 @@ def test_standing_car_jump_and_arguments() -> None:
     x, v, f = 12.0 - 1.2 * np.arange(10), np.zeros(10), np.full(10, 26_880.0)
     a = forecaster.forecast(x, v, f, 3)
     b = forecaster.forecast(x.copy(), 0.0, f + 1.0, 3)         # the same magnets: the same blocks
-    assert b.sensitivity is a.sensitivity or np.shares_memory(b.sensitivity, a.sensitivity)
+    assert b.blocks is a.blocks
     assert forecaster.builds == 1 and forecaster.advances == 0
-    assert not a.sensitivity.flags.writeable and not a.position.flags.writeable
+    assert not a.blocks.flags.writeable and not a.sensitivity.flags.writeable and not a.position.flags.writeable
     moving = np.full(10, 27.78)
     first = forecaster.forecast(x, moving, f, 3)
     forecaster.prepare()                                            # the far ends of the next steps now
     again = forecaster.forecast(x, moving, f, 3)                    # the same magnets: still their window
     assert np.array_equal(again.rail, first.rail) and np.array_equal(again.rate, first.rate)
-    assert again.sensitivity is first.sensitivity or np.shares_memory(again.sensitivity, first.sensitivity)
+    assert again.blocks is first.blocks
     forecaster.forecast(x + 2.0 * moving * run.dt, moving, f, 3)      # two steps on: advanced by two
     assert forecaster.builds == 2 and forecaster.advances == 2
     forecaster.forecast(x + 6.0 * moving * run.dt, moving, f, 3)      # four steps on, beyond H = 3: built
@@ -198,7 +201,8 @@ def test_standing_car_jump_and_arguments() -> None:
 
 def test_wire_vector_layout_and_from_vector() -> None:
     """to_vector against its documented layout written out here; from_vector its inverse, owning
-    its arrays (the vector may be reused), force/rail/rate views of one copy."""
+    its arrays (the vector may be reused), force/rail/rate/blocks views of one copy; the packed
+    blocks are the dense grids' pairs (h, j), 1 ≤ j ≤ h, in the wire's order."""
     run = _guideway()
     x, v = 12.0 - 1.2 * np.arange(10), np.full(10, 27.78)
     fc = RailForecaster(run.interface).forecast(x, v, np.full(10, 26_880.0), 5)
@@ -220,7 +224,11 @@ def test_wire_vector_layout_and_from_vector() -> None:
     assert np.array_equal(back.to_vector(), vec)
     wire[:] = np.nan                                   # the receiver reuses its buffer
     assert np.array_equal(back.rail, fc.rail) and np.array_equal(back.sensitivity, fc.sensitivity)
-    assert back.force.base is not None and back.force.base is back.rail.base is back.rate.base
+    assert back.force.base is not None and back.force.base is back.rail.base is back.rate.base is back.blocks.base
+    for h in range(1, big + 1):
+        for j in range(1, h + 1):
+            s_hj, sv_hj = back.block(h, j)
+            assert np.array_equal(s_hj, fc.sensitivity[h, j]) and np.array_equal(sv_hj, fc.rate_sensitivity[h, j])
     # H = 1 and another magnet count through the same cached layouts
     one = RailForecast.from_vector(np.arange(vector_size(3, 1), dtype=float), 3, 0.0, 1e-3, np.zeros((2, 3)))
     assert one.horizon == 1 and np.array_equal(one.sensitivity[1, 1].ravel(), np.arange(15, 24))

@@ -130,17 +130,15 @@ class LineForecaster:
             raise ValueError(f"force has {f.size} values for {x.size} magnets; expected one per magnet")
         n, dt = x.size, float(self._line.dt)
         rows = np.zeros((2, big + 1, n))                     # r, ṙ: rows h = 0..H
-        blocks = np.zeros((2, big + 1, big + 1, n, n))       # S, S'
+        blocks = np.zeros((big * (big + 1) // 2, 2, n, n))   # [S, S'] of the pairs (h, j)
         for g, idx, local in self._groups(x, v, big):
             part = self._span(g).forecast(local, v[idx], f[idx], big)
             rows[0][:, idx] += part.rail
             rows[1][:, idx] += part.rate
             if isinstance(idx, slice):
-                blocks[0][:, :, idx, idx] += part.sensitivity
-                blocks[1][:, :, idx, idx] += part.rate_sensitivity
+                blocks[:, :, idx, idx] += part.blocks
             else:
-                blocks[0][:, :, idx[:, None], idx] += part.sensitivity
-                blocks[1][:, :, idx[:, None], idx] += part.rate_sensitivity
+                blocks[:, :, idx[:, None], idx] += part.blocks
         xs = x[None, :] + v[None, :] * (np.arange(big + 1, dtype=float)[:, None] * dt)     # x_{m+h}
         if self._irregularity is not None:     # ū, v·dū/dx at x_{m+h}, as RailUnderMagnets adds them
             zero = np.zeros_like(xs)
@@ -149,7 +147,7 @@ class LineForecaster:
             rows[1] += u_rate
         st = self._line.stepper
         return frozen_record(RailForecast, time=float(st.time), dt=dt, force=f, rail=rows[0], rate=rows[1],
-                             sensitivity=blocks[0], rate_sensitivity=blocks[1], position=xs)
+                             blocks=blocks, position=xs)
 
 
 def rail_forecaster(interface: Any, ahead: int = AHEAD_STEPS) -> RailForecaster | LineForecaster:

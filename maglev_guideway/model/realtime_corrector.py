@@ -107,9 +107,13 @@ class RailForecast:
     """What the rail under the magnets does over the next H steps from t_m, for any forces.
 
     Row 0 of ``rail``/``rate`` is the rail now (r_m, ṙ_m: the ``rail_at_magnets`` readout); row
-    h ≥ 1 the free response r̂_{m+h}, ṙ̂_{m+h} with the force held at ``force`` = F_m. Block
-    ``sensitivity[h, j]`` is S_{h,j} = ∂r_{m+h}/∂F_{m+j} (n × n; row: magnet read, column:
-    force), defined for 1 ≤ j ≤ h ≤ H and zero elsewhere (module docstring).
+    h ≥ 1 the free response r̂_{m+h}, ṙ̂_{m+h} with the force held at ``force`` = F_m. The Markov
+    blocks S_{h,j} = ∂r_{m+h}/∂F_{m+j} and S'_{h,j} (n × n each; row: magnet read, column:
+    force; module docstring) exist for 1 ≤ j ≤ h ≤ H only, and ``blocks`` holds just those, in
+    the wire's order: ``blocks[pair(h, j)]`` = [S_{h,j}, S'_{h,j}] with pair(h, j) = h (h − 1)/2 +
+    j − 1 (h = 1..H, j = 1..h), so :meth:`to_vector` is one copy and a row h of blocks (every j)
+    is one slice. :attr:`sensitivity` and :attr:`rate_sensitivity` are the dense (H+1, H+1, n, n)
+    grids, zero outside j ≤ h, built when first asked for.
     """
 
     time: float                  #: s, t_m
@@ -117,9 +121,19 @@ class RailForecast:
     force: FloatArray            #: N, F_m: the force the guideway applies at t_m (n,)
     rail: FloatArray             #: m, (H+1, n): r_m, then r̂_{m+1..m+H}
     rate: FloatArray             #: m/s, (H+1, n): ṙ_m, then ṙ̂_{m+1..m+H}
-    sensitivity: FloatArray      #: m/N, (H+1, H+1, n, n): S_{h,j}
-    rate_sensitivity: FloatArray  #: m/(s·N), (H+1, H+1, n, n): S'_{h,j}
+    blocks: FloatArray           #: (H (H+1)/2, 2, n, n): [S_{h,j} m/N, S'_{h,j} m/(s·N)] at pair(h, j)
     position: FloatArray         #: m, (H+1, n): magnet centres at t_{m+h}
+
+    @classmethod
+    def from_dense(cls, *, time: float, dt: float, force: ArrayLike, rail: ArrayLike, rate: ArrayLike,
+                   sensitivity: ArrayLike, rate_sensitivity: ArrayLike, position: ArrayLike) -> "RailForecast":
+        """A forecast from the dense grids S, S' ((H+1, H+1, n, n); entries outside 1 ≤ j ≤ h ≤ H
+        are not read): for a forecast computed some other way (a test's reference)."""
+        s, sv = np.asarray(sensitivity, dtype=float), np.asarray(rate_sensitivity, dtype=float)
+        h, j = pair_grid(s.shape[0] - 1)
+        return cls(time=float(time), dt=float(dt), force=np.asarray(force, dtype=float),
+                   rail=np.asarray(rail, dtype=float), rate=np.asarray(rate, dtype=float),
+                   blocks=np.stack([s[h, j], sv[h, j]], axis=1), position=np.asarray(position, dtype=float))
 
     @property
     def horizon(self) -> int:
@@ -131,27 +145,51 @@ class RailForecast:
         """Number of magnets n."""
         return int(self.force.size)
 
-    def blocks(self, h: int) -> tuple[list[FloatArray], list[FloatArray]]:
+    def _dense(self) -> FloatArray:
+        big, n = self.horizon, self.count
+        both = np.zeros((2, big + 1, big + 1, n, n))
+        h, j = pair_grid(big)
+        both[:, h, j] = self.blocks.transpose(1, 0, 2, 3)
+        both.flags.writeable = False
+        return both
+
+    @functools.cached_property
+    def sensitivity(self) -> FloatArray:
+        """m/N, (H+1, H+1, n, n): S_{h,j}, zero outside 1 ≤ j ≤ h ≤ H (read-only)."""
+        return self._dense()[0]
+
+    @functools.cached_property
+    def rate_sensitivity(self) -> FloatArray:
+        """m/(s·N), (H+1, H+1, n, n): S'_{h,j}, zero outside 1 ≤ j ≤ h ≤ H (read-only)."""
+        return self._dense()[1]
+
+    def block(self, h: int, j: int) -> tuple[FloatArray, FloatArray]:
+        """(S_{h,j}, S'_{h,j}), 1 ≤ j ≤ h ≤ H (views)."""
+        both = self.blocks[pair(h, j)]
+        return both[0], both[1]
+
+    def blocks_of(self, h: int) -> tuple[list[FloatArray], list[FloatArray]]:
         """([S_{h,1} … S_{h,h}], [S'_{h,1} … S'_{h,h}]). Beyond the horizon (h > H) an
         extrapolation, not exact: shift-invariant in the lag h − j as a standing car's (the lag
         d < H from row H, S_{H,H−d}), linear in the lag beyond."""
         if h <= self.horizon:
-            return ([self.sensitivity[h, j] for j in range(1, h + 1)],
-                    [self.rate_sensitivity[h, j] for j in range(1, h + 1)])
-        return [self._lagged(self.sensitivity, h - j) for j in range(1, h + 1)], \
-            [self._lagged(self.rate_sensitivity, h - j) for j in range(1, h + 1)]
+            row = self.blocks[pair(h, 1): pair(h, 1) + h]
+            return list(row[:, 0]), list(row[:, 1])
+        lagged = [self._lagged(h - j) for j in range(1, h + 1)]
+        return [b[0] for b in lagged], [b[1] for b in lagged]
 
-    def _lagged(self, s: FloatArray, lag: int) -> FloatArray:
-        big = self.horizon
+    def _lagged(self, lag: int) -> FloatArray:
+        """[S, S'] of the lag ``lag`` from row H (:meth:`blocks_of` beyond the horizon)."""
+        big, b = self.horizon, self.blocks
         if lag < big:
-            return s[big, big - lag]
+            return b[pair(big, big - lag)]
         if big >= 2:
-            return s[big, 1] + (lag - big + 1) * (s[big, 1] - s[big, 2])
-        return s[big, 1]
+            return b[pair(big, 1)] + (lag - big + 1) * (b[pair(big, 1)] - b[pair(big, 2)])
+        return b[pair(big, 1)]
 
     def rail_at(self, h: int, forces: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(r m, ṙ m/s) at t_{m+h} if the guideway applies ``forces`` = F_{m+1..m+h} (N, (h, n)).
-        h = 0: the rail now. h > H: extrapolated (:meth:`blocks`; the free response by its rate)."""
+        h = 0: the rail now. h > H: extrapolated (:meth:`blocks_of`; the free response by its rate)."""
         if h < 0:
             raise ValueError(f"h = {h}: the forecast starts at t_m (h >= 0)")
         f = np.asarray(forces, dtype=float).reshape(h, self.count) - self.force
@@ -163,12 +201,13 @@ class RailForecast:
             v = self.rate[big].copy()
         if h == 0:
             return r, v
-        if h <= big:         # Σ_j S_{h,j} f_j as one product over (j, column)
-            s, sv = self.sensitivity[h, 1:h + 1], self.rate_sensitivity[h, 1:h + 1]
+        if h <= big:         # Σ_j [S_{h,j}; S'_{h,j}] f_j as one product over (j, column): row h is one slice
+            row = self.blocks[pair(h, 1): pair(h, 1) + h]
         else:
-            s, sv = (np.stack(b) for b in self.blocks(h))
-        r += np.einsum("jab,jb->a", s, f)
-        v += np.einsum("jab,jb->a", sv, f)
+            row = np.stack([self._lagged(h - j) for j in range(1, h + 1)])
+        both = np.einsum("jcab,jb->ca", row, f)
+        r += both[0]
+        v += both[1]
         return r, v
 
     def step_prediction(self, h: int, forces: ArrayLike) -> tuple[FloatArray, FloatArray, RailPrediction]:
@@ -183,8 +222,7 @@ class RailForecast:
         r0, v0 = self.rail_at(h - 1, before)
         r1, v1 = self.rail_at(h, np.vstack([before, held]))
         big = self.horizon
-        s_hh, sv_hh = ((self.sensitivity[h, h], self.rate_sensitivity[h, h]) if h <= big
-                       else (self._lagged(self.sensitivity, 0), self._lagged(self.rate_sensitivity, 0)))
+        s_hh, sv_hh = self.block(h, h) if h <= big else tuple(self._lagged(0))
         position = self.position[h] if h <= big else self.position[big] + (h - big) * (self.position[big]
                                                                                       - self.position[big - 1])
         return r0, v0, RailPrediction(time=self.time + (h - 1) * self.dt, dt=self.dt, position=position,
@@ -199,18 +237,15 @@ class RailForecast:
     def to_vector(self) -> FloatArray:
         """The forecast's numbers in one float64 vector (the wire layout): F_m (n); then r and ṙ
         rows h = 0..H (2 (H+1) n, r row then ṙ row); then for h = 1..H, j = 1..h the blocks
-        S_{h,j} and S'_{h,j} row-major (2 n² each). n = 10, H = 5: 3 130 numbers."""
+        S_{h,j} and S'_{h,j} row-major (2 n² each: ``blocks`` as it is). n = 10, H = 5: 3 130
+        numbers."""
         n, big = self.count, self.horizon
-        size = vector_size(n, big)
-        blocks_at = _wire_blocks(big)
         head = n + 2 * (big + 1) * n
-        out = np.empty(size)
+        out = np.empty(vector_size(n, big))
         out[:n] = self.force
         rows = out[n:head].reshape(big + 1, 2, n)
         rows[:, 0], rows[:, 1] = self.rail, self.rate
-        blocks = out[head:].reshape(blocks_at.size, 2, n * n)
-        blocks[:, 0] = np.reshape(self.sensitivity, ((big + 1) ** 2, n * n))[blocks_at]
-        blocks[:, 1] = np.reshape(self.rate_sensitivity, ((big + 1) ** 2, n * n))[blocks_at]
+        out[head:] = self.blocks.ravel()
         return out
 
     @classmethod
@@ -218,27 +253,22 @@ class RailForecast:
                     position: ArrayLike) -> "RailForecast":
         """The inverse of :meth:`to_vector` for ``count`` magnets, stamped ``time`` (s, t_m);
         ``position`` (m, (H+1, n)): the receiver's own kinematics (the vector has no positions).
-        The forecast owns its arrays (``vector`` may be reused); ``rail``, ``rate`` and ``force``
-        are views of one copy of the vector's head, the blocks one scatter into zeros.
+        The forecast owns its arrays (``vector`` may be reused): every field is a view of one
+        copy of the vector.
 
         Raises:
             ValueError: the size is not that of a forecast of ``count`` magnets.
         """
-        v = np.asarray(vector, dtype=float).ravel()
+        v = np.array(vector, dtype=float).ravel()
         n = int(count)
         big = horizon_of(n, v.size)
         if big is None:
             raise ValueError(f"rail forecast of {v.size} numbers is not one of {n} magnets "
                              f"(sizes {vector_size(n, 1)}, {vector_size(n, 2)}, ... for H = 1, 2, ...)")
-        blocks_at = _wire_blocks(big)
         start = n + 2 * (big + 1) * n
-        head = v[:start].copy()
-        rows = head[n:].reshape(big + 1, 2, n)
-        both = np.zeros((2, (big + 1) ** 2, n * n))
-        both[:, blocks_at] = v[start:].reshape(blocks_at.size, 2, n * n).transpose(1, 0, 2)
-        both = both.reshape(2, big + 1, big + 1, n, n)
-        return frozen_record(cls, time=float(time), dt=float(dt), force=head[:n], rail=rows[:, 0], rate=rows[:, 1],
-                             sensitivity=both[0], rate_sensitivity=both[1],
+        rows = v[n:start].reshape(big + 1, 2, n)
+        return frozen_record(cls, time=float(time), dt=float(dt), force=v[:n], rail=rows[:, 0], rate=rows[:, 1],
+                             blocks=v[start:].reshape(big * (big + 1) // 2, 2, n, n),
                              position=np.asarray(position, dtype=float).reshape(big + 1, n))
 
 
@@ -272,7 +302,7 @@ class ForecastSteps:
         h = self.done + 1
         if h > f.horizon:
             raise ValueError(f"the forecast's {f.horizon} steps are done")
-        s, sv = f.sensitivity[h, h], f.rate_sensitivity[h, h]
+        s, sv = f.block(h, h)
         d = self._held - f.force
         return self._rail[h - 1].copy(), self._rate[h - 1].copy(), RailPrediction(
             time=f.time + (h - 1) * f.dt, dt=f.dt, position=f.position[h], force=np.array(self._held),
@@ -283,9 +313,9 @@ class ForecastSteps:
         f = self.forecast
         j = self.done + 1
         end = np.asarray(force, dtype=float)
-        d = end - f.force
-        self._rail[j:] += np.einsum("hab,b->ha", f.sensitivity[j:, j], d)
-        self._rate[j:] += np.einsum("hab,b->ha", f.rate_sensitivity[j:, j], d)
+        both = f.blocks[column_pairs(f.horizon, j)] @ (end - f.force)     # (H − j + 1, 2, n): rows h = j..H
+        self._rail[j:] += both[:, 0]
+        self._rate[j:] += both[:, 1]
         self._held = end.copy()
         self.done = j
 
@@ -319,12 +349,26 @@ def horizon_of(count: int, size: int) -> int | None:
     return None if big is None or big < 1 else big
 
 
+def pair(h: int, j: int) -> int:
+    """Index of the block (h, j), 1 ≤ j ≤ h, in :attr:`RailForecast.blocks` (the wire's order:
+    h = 1..H, j = 1..h): h (h − 1)/2 + j − 1."""
+    return h * (h - 1) // 2 + j - 1
+
+
 @functools.lru_cache(maxsize=16)
-def _wire_blocks(horizon: int) -> NDArray[np.intp]:
-    """Flat indices h (H+1) + j into the (H+1, H+1) grid of blocks, in the wire's order
-    (h = 1..H, j = 1..h); read-only (cached)."""
+def pair_grid(horizon: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(h, j) of the blocks of horizon H in :attr:`RailForecast.blocks`' order (read-only, cached)."""
     h, j = np.tril_indices(horizon)
-    out = (h + 1) * (horizon + 1) + (j + 1)
+    h, j = h + 1, j + 1
+    h.flags.writeable = j.flags.writeable = False
+    return h, j
+
+
+@functools.lru_cache(maxsize=256)
+def column_pairs(horizon: int, j: int) -> NDArray[np.intp]:
+    """Indices of the blocks (h, j), h = j..H, of one column j in :attr:`RailForecast.blocks`
+    (read-only, cached)."""
+    out = np.array([pair(h, j) for h in range(j, horizon + 1)], dtype=np.intp)
     out.flags.writeable = False
     return out
 
@@ -348,12 +392,13 @@ class _Track:
     (2n × 2N), ``z[i]`` = B_l U_{base+i} (n_l × n), ``hold_t[i]`` = (Γ0 U_{base+i−1} +
     Γ1 U_{base+i})ᵀ (n × 2N), ``offset[i]`` = (ū, v·dū/dx) at x_{base+i} (2 × n); the forecast
     of t_m reads the window ``start .. start+H−1`` (t_{m+1..m+H}), ``filled`` slots are set
-    (H + ``ahead`` in all).
-    ``both`` = [S; S'] (2, H+1, H+1, n, n) and ``xs`` = x_{m+h} (H+1, n) of the forecast of t_m.
+    (2 H + ``ahead`` slots in all).
+    ``blocks`` = [S_{h,j}, S'_{h,j}] (pairs, 2, n, n, :attr:`RailForecast.blocks`' order) and
+    ``xs`` = x_{m+h} (H+1, n) of the forecast of t_m.
     """
 
     __slots__ = ("horizon", "count", "speed", "speed_key", "lead", "rows", "z", "hold_t", "offset", "start",
-                 "filled", "both", "xs", "key", "next", "next_key", "slack")
+                 "filled", "blocks", "xs", "key", "next", "next_key", "slack")
 
     horizon: int
     count: int
@@ -366,7 +411,7 @@ class _Track:
     offset: FloatArray | None
     start: int
     filled: int
-    both: FloatArray
+    blocks: FloatArray
     xs: FloatArray
     key: bytes
     next: FloatArray
@@ -377,10 +422,11 @@ class _Track:
 class _Horizon:
     """What depends on the horizon H only: the stacked powers [Φ^0ᵀ … Φ^Hᵀ] (2N × (H+1) 2N) and
     the 0/1 selection (H × (H+1)²) of c + p = h of the lifted free response, the block factors
-    [K_{H−1} … K_0] (2N × H n_l), and the (h, j) of the blocks 1 ≤ j ≤ h ≤ H with the index
-    H − (h − j) − 1 of K_{h−j} among those factors."""
+    [K_{H−1} … K_0] (2N × H n_l), and the (h, j) of the blocks 1 ≤ j ≤ h ≤ H (in
+    :attr:`RailForecast.blocks`' order) with the index H − (h − j) − 1 of K_{h−j} among those
+    factors."""
 
-    __slots__ = ("horizon", "powers", "select", "factors", "h", "j", "k", "_new")
+    __slots__ = ("horizon", "powers", "select", "factors", "h", "j", "k", "_new", "_kept")
 
     def __init__(self, phi: FloatArray, g0_l: FloatArray, g1_l: FloatArray, horizon: int) -> None:
         big, two_n = horizon, phi.shape[0]
@@ -401,6 +447,7 @@ class _Horizon:
         self.h, self.j = h, j                              # h − 1, j − 1 (0-based)
         self.k = big - (h - j) - 1
         self._new: dict[int, tuple[NDArray[np.intp], ...]] = {}
+        self._kept: dict[int, NDArray[np.intp]] = {}
 
     def new_rows(self, steps: int) -> tuple[NDArray[np.intp], ...]:
         """After an advance by ``steps`` = s: (the new rows h − 1 = H − s .. H − 1, then the (h − 1,
@@ -410,6 +457,17 @@ class _Horizon:
             new = self.h >= self.horizon - steps
             got = self._new[steps] = (np.arange(self.horizon - steps, self.horizon), self.h[new], self.j[new],
                                       self.k[new])
+        return got
+
+    def kept_pairs(self, steps: int) -> NDArray[np.intp]:
+        """After an advance by ``steps`` = s: for each block (h, j), h ≤ H − s, in the blocks'
+        order (the head of the new blocks; the rows h > H − s of :meth:`new_rows` are the tail),
+        the index of the block (h + s, j + s) of the previous forecast."""
+        got = self._kept.get(steps)
+        if got is None:
+            keep = self.h < self.horizon - steps
+            got = self._kept[steps] = np.array([pair(h + 1 + steps, j + 1 + steps)
+                                                for h, j in zip(self.h[keep], self.j[keep])], dtype=np.intp)
         return got
 
 
@@ -425,9 +483,8 @@ class RailForecaster:
     to rounding (1e-12 of each block's and each row's largest value: test_realtime_forecast.py).
     The same magnets again (a standing car) reuse everything that depends on them.
 
-    The blocks ``sensitivity``/``rate_sensitivity`` and the ``position`` of a forecast are
-    read-only: the forecaster builds the next forecast from them (and a standing car's forecasts
-    share them).
+    The ``blocks`` and the ``position`` of a forecast are read-only: the forecaster builds the
+    next forecast from them (and a standing car's forecasts share them).
 
     Args:
         interface: the guideway's rail under the magnets (:class:`~.rail.RailUnderMagnets`: the
@@ -467,6 +524,7 @@ class RailForecaster:
         self._horizons: dict[int, _Horizon] = {}
         self.builds = 0       #: full builds of the magnet-dependent part
         self.advances = 0     #: incremental ones (the far end only)
+        self.far_end_steps = 0  #: steps whose operators (U, R, R') were evaluated, builds included
 
     # ------------------------------------------------------------------ the magnet-dependent part
     def _of_horizon(self, horizon: int) -> _Horizon:
@@ -524,12 +582,13 @@ class RailForecaster:
             t.offset[slot:end, 0], t.offset[slot:end, 1] = with_irregularity(
                 self._irregularity, at + v[None, :] * self._dt, np.broadcast_to(v, at.shape), zero, zero)
         t.filled = end
+        self.far_end_steps += steps
 
     def _build(self, x: FloatArray, v: FloatArray, horizon: int) -> _Track:
         """The full build: one evaluation of the operators for the H·n footprints x_{m..m+H−1},
         then S_{h,j} = [R; R']_{m+h} K_{h−j} Z_{m+j} for all 1 ≤ j ≤ h ≤ H in two products."""
         big, n, two_n, nl = horizon, x.size, self._phi.shape[0], self._b_l_t.shape[1]
-        size = big + self.ahead
+        size = 2 * big + self.ahead       # a window, the far ends of up to H − 1 steps past it, ``ahead`` more
         t = _Track()
         t.horizon, t.count, t.speed, t.speed_key = big, n, v.copy(), v.tobytes()
         t.lead = t.speed[None, :] * (np.arange(big + 1, dtype=float)[:, None] * self._dt)     # v·h dt
@@ -540,24 +599,24 @@ class RailForecaster:
         self._far_end(t, 0, x, big)
         of = self._of_horizon(big)
         rk = np.matmul(t.rows[:big], of.factors).reshape(big, 2 * n, big, nl)     # [R; R']_{m+h} K_d
-        blocks = np.matmul(rk[of.h, :, of.k], t.z[of.j])                          # (pairs, 2n, n)
-        t.both = np.zeros((2, big + 1, big + 1, n, n))
-        t.both[:, of.h + 1, of.j + 1] = blocks.reshape(-1, 2, n, n).transpose(1, 0, 2, 3)
-        t.both.flags.writeable = False
+        t.blocks = np.matmul(rk[of.h, :, of.k], t.z[of.j]).reshape(-1, 2, n, n)   # (pairs, [S; S'], n, n)
+        t.blocks.flags.writeable = False
         self._set_magnets(t, x, x.tobytes())
         self._set_slack(t)
         self.builds += 1
         return t
 
     def _refill(self, t: _Track) -> None:
-        """The current window to slots 0 .. H−1, then the far ends of the next ``ahead`` steps
-        after it (slots H ..; the magnets before the first at x_{m+H})."""
-        big = t.horizon
+        """The slots from the current window on (the window and the far ends evaluated after it)
+        to slots 0 .., then the far ends of the next ``ahead`` steps after them: each far end is
+        evaluated once, whether the forecasts come every step or every s ≤ H steps. Slot i is
+        then t_{m+1+i}, so the first new one has the magnets before it at x_m + i v dt."""
         if t.start:
+            kept = t.filled - t.start
             for buf in (t.rows, t.z, t.hold_t) + (() if t.offset is None else (t.offset,)):
-                buf[:big] = buf[t.start: t.start + big]
-            t.start = 0
-        self._far_end(t, big, np.ascontiguousarray(t.xs[-1]), self.ahead)
+                buf[:kept] = buf[t.start: t.filled]
+            t.start, t.filled = 0, kept
+        self._far_end(t, t.filled, t.xs[0] + t.speed * (t.filled * self._dt), self.ahead)
         self._set_slack(t)
 
     def _set_slack(self, t: _Track) -> None:
@@ -577,12 +636,12 @@ class RailForecaster:
         of = self._of_horizon(big)
         rows, h, j, k = of.new_rows(steps)            # 0-based: new row h − 1, its j − 1, K_{h−j}'s index
         rk = (t.rows[t.start + rows] @ of.factors).reshape(rows.size, 2 * n, big, nl)
-        blocks = np.matmul(rk[h - (big - steps), :, k], t.z[t.start + j])                # (pairs, 2n, n)
-        old = t.both
-        t.both = np.zeros(old.shape)
-        t.both[:, 1:big + 1 - steps, 1:big + 1 - steps] = old[:, 1 + steps:, 1 + steps:]
-        t.both[:, h + 1, j + 1] = blocks.reshape(-1, 2, n, n).transpose(1, 0, 2, 3)
-        t.both.flags.writeable = False
+        kept = of.kept_pairs(steps)
+        blocks = np.empty(t.blocks.shape)
+        np.take(t.blocks, kept, axis=0, out=blocks[:kept.size])                          # S_{h+s,j+s}(m)
+        np.matmul(rk[h - (big - steps), :, k], t.z[t.start + j], out=blocks[kept.size:].reshape(-1, 2 * n, n))
+        blocks.flags.writeable = False
+        t.blocks = blocks
         self._set_magnets(t, x, key)
         self.advances += steps
 
@@ -656,7 +715,7 @@ class RailForecaster:
         if t.offset is not None:
             rows[1:] += t.offset[window]
         return frozen_record(RailForecast, time=float(st.time), dt=float(st.dt), force=f, rail=rows[:, 0],
-                             rate=rows[:, 1], sensitivity=t.both[0], rate_sensitivity=t.both[1], position=t.xs)
+                             rate=rows[:, 1], blocks=t.blocks, position=t.xs)
 
 
 class LoadPlan:

@@ -576,7 +576,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         one-step prediction goes out beside it to a subscriber of its own: a controller that
         answers one step at a time keeps working whoever else listens to the forecast.)"""
         slot = self.slots[0]
-        slot.forecast_ns, slot.forecast_bytes, slot.forecast_horizon = -1, b"", 0
+        slot.forecast_ns, slot.forecast_bytes, slot.forecast_horizon, slot.forecast = -1, b"", 0, None
         if (self._forecaster is None or self.mode != "lockstep" or not slot.current.names
                 or slot.forecast_pub.get_subscription_count() == 0):
             return False
@@ -585,7 +585,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                                              horizon)
         slot.forecast_bytes = slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names, forecast.to_vector())
         slot.forecast_pub.publish(slot.forecast_bytes)
-        slot.forecast_ns, slot.forecast_horizon = stamp_ns, horizon
+        slot.forecast_ns, slot.forecast_horizon, slot.forecast = stamp_ns, horizon, forecast
         return True
 
     def _prepare_next_forecast(self) -> None:
@@ -631,8 +631,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         """``guideway/rail_prediction`` of t_k to each vehicle: the free response of the coming
         step and the sensitivity to the end forces (:meth:`GuidewaySim.predict`, of the union of
         the magnets; each vehicle gets its own rows and columns), for a strongly coupled
-        controller; built only while one is subscribed. Its stamp is remembered: only then does
-        the node accept an answer stamped t_{k+1}."""
+        controller; built only while one is subscribed. Where the forecast of t_k went out
+        (``lockstep.horizon`` > 1) it is that forecast's first step (r̂_{k+1}, S_{1,1}: the same
+        prediction, its sums associated otherwise). Its stamp is remembered: only then does the
+        node accept an answer stamped t_{k+1}."""
         for s in self.slots:
             s.predicted_ns, s.prediction_bytes = -1, b""
         if self.mode != "lockstep" or not self.sim.interface.exact:
@@ -641,8 +643,11 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         if not any(wanted):
             return
         sets = [s.current for s in self.slots]
-        magnets = join(sets)
-        prediction = self.sim.predict(magnets)
+        first = self.slots[0]
+        if not self._multi and first.forecast is not None and first.forecast_ns == stamp_ns:
+            prediction = first.forecast.step_prediction(1, ())[2]
+        else:
+            prediction = self.sim.predict(join(sets))
         for s, index, want in zip(self.slots, slices(sets), wanted):
             if want:
                 part = prediction_subset(prediction, index) if self._multi else prediction
