@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from maglev_guideway import topics
+from maglev_guideway.bag.loader import load as load_bag
 from maglev_guideway.model.realtime_corrector import RailForecast
 from maglev_guideway.nodes import procs
 
@@ -99,8 +100,9 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     rejected as ``plan_length``, and one whose last row lies beyond the clock's tolerance as
     ``stamp_ahead``, both named, and the run goes on. The guideway applies each row at its own
     stamp."""
-    summary = tmp_path / "gw.json"
-    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}"])
+    summary, bag = tmp_path / "gw.json", tmp_path / "bag"
+    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}",
+                                           "-p", f"record.path:={bag}"])
     rails, forecasts, loads, plans = _controller(ros)
     newest = wait_until(lambda: stamp_to_ns(rails[-1].header.stamp) if rails else None, 30.0, "a rail message")
     loads.publish(_msg(newest + 20 * DT_NS, ["m"], [6.0], [SPEED], [1.0e5]))
@@ -111,14 +113,22 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     s_ns = now + 44 * DT_NS                  # its last row 46 ms ahead: within the 50 ms tolerance
     plans.publish(_msg(s_ns, ["m"], [], [], [1.1e5, 1.2e5]))                 # t_{s+1}, t_{s+2}
 
-    def applied(stamp_ns: int) -> list[float] | None:
-        return next((list(m.effort) for m in list(rails) if stamp_to_ns(m.header.stamp) == stamp_ns), None)
-
-    # each row is the force at its own stamp (the rail message of t_j carries the force applied at t_j)
-    assert wait_until(lambda: applied(s_ns + DT_NS), 30.0, "the step to t_{s+1}") == [1.1e5]
-    assert wait_until(lambda: applied(s_ns + 2 * DT_NS), 30.0, "the step to t_{s+2}") == [1.2e5]
-    assert applied(s_ns) == [1.0e5]
+    wait_until(lambda: any(stamp_to_ns(m.header.stamp) > s_ns + 2 * DT_NS for m in list(rails)), 30.0,
+               "the steps past t_{s+2}")
     assert procs.stop(guideway) == 0, ros.log_of(guideway)
+    # each row is the force at its own stamp (the rail message of t_j carries the force applied at
+    # t_j); read from the recording, which has every step (a live subscriber of a keep_last 1 topic
+    # on a busy machine may not see each one)
+    rail_topic = f"/{topics.RAIL_AT_MAGNETS.name}"
+    recorded = load_bag(bag, [rail_topic])[rail_topic]
+
+    def applied(stamp_ns: int) -> list[float]:      # (the loader's seconds of an epoch stamp: ~0.2 µs apart)
+        i = int(np.argmin(np.abs(recorded.t - stamp_ns / 1e9)))
+        assert abs(recorded.t[i] - stamp_ns / 1e9) < 0.25 * DT_NS / 1e9, (stamp_ns, recorded.t[i])
+        return list(recorded.effort[i])
+
+    assert applied(s_ns + DT_NS) == [1.1e5] and applied(s_ns + 2 * DT_NS) == [1.2e5]
+    assert applied(s_ns) == [1.0e5]
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1, "stamp_ahead": 1}, s["rejected_by_reason"]
     assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1, s
