@@ -172,10 +172,9 @@ class VehicleNode(Node):
                                                          sub_qos(topics.RAIL_FORECAST), raw=True)
             # the loads of several steps solved in one tick go out as one plan (and the last as loads)
             self.pub_plan = self.create_publisher(JointState, topics.LOAD_PLAN.name, pub_qos(topics.LOAD_PLAN))
+        self.sub_prediction: Any = None
         if self.mode == "lockstep" and self.coupling == "strong":
-            self.sub_prediction = self.create_subscription(
-                JointState, topics.RAIL_PREDICTION.name, self._on_prediction, sub_qos(topics.RAIL_PREDICTION),
-                raw=True)
+            self._subscribe_predictions()
             # a guideway with lockstep.horizon > 1 sends the forecast of several steps beside the
             # prediction, and takes their loads at once
             self.sub_forecast = self.create_subscription(JointState, topics.RAIL_FORECAST.name, self._on_forecast,
@@ -278,30 +277,43 @@ class VehicleNode(Node):
         self.get_logger().error(failure + "; ending the run")
         self.done = True
 
-    def _run_over(self, stamp_ns: int) -> bool:
-        """End of the run at ``stamp_ns`` (sim ns): levitation lost, ``duration`` elapsed, or
-        ``after_end_s`` after the reference passed end_position. Sets :attr:`done` and says why."""
+    def _over_at(self, stamp_ns: int) -> str:
+        """Why the run is over at ``stamp_ns`` (sim ns): ``levitation`` lost, ``duration`` elapsed,
+        ``end`` (``after_end_s`` after the reference passed end_position), or '' (not over). Changes
+        nothing: :meth:`_run_over` acts on it; a load plan asks it of the steps ahead."""
         if self.model.violation is not None:
+            return "levitation"
+        duration = self.vparams.duration
+        if duration and stamp_ns >= seconds_to_ns(duration):
+            return "duration"
+        if self.model.finished(stamp_ns / 1e9) and stamp_ns - self._passed_at(stamp_ns) >= self.after_end_ns:
+            return "end"
+        return ""
+
+    def _passed_at(self, stamp_ns: int) -> int:
+        """Sim ns when the reference passed end_position, from the kinematics (not when this node
+        first saw it: a vehicle that joins after the end ends the run where the one it replaces
+        would have), as the offline run counts its steps."""
+        return self._passed_ns if self._passed_ns is not None else min(stamp_ns, seconds_to_ns(self.model.end_time))
+
+    def _run_over(self, stamp_ns: int) -> bool:
+        """End of the run at ``stamp_ns`` (sim ns) (:meth:`_over_at`). Sets :attr:`done` and says why."""
+        why = self._over_at(stamp_ns)
+        if why == "levitation":
             self.done = True
             self.get_logger().error(f"levitation lost, ending the run: {self.model.status().message}")
             return True
-        t = stamp_ns / 1e9
-        duration = self.vparams.duration
-        if duration and stamp_ns >= seconds_to_ns(duration):
+        if why == "duration":
             self.done = True
-            self.get_logger().info(f"run over at {t:.6f} s: duration {duration:g} s")
+            self.get_logger().info(f"run over at {stamp_ns / 1e9:.6f} s: duration {self.vparams.duration:g} s")
             return True
-        if self.model.finished(t):
-            if self._passed_ns is None:
-                # when the reference passed end_position, from the kinematics (not when this node
-                # first saw it: a vehicle that joins after the end ends the run where the one it
-                # replaces would have), as the offline run counts its steps
-                self._passed_ns = min(stamp_ns, seconds_to_ns(self.model.end_time))
-                self.get_logger().info(f"passed end_position {self.vparams.end_position:g} m at "
-                                       f"{self._passed_ns / 1e9:.6f} s")
-            if stamp_ns - self._passed_ns >= self.after_end_ns:
-                self.done = True
-                return True
+        if self._passed_ns is None and self.model.finished(stamp_ns / 1e9):
+            self._passed_ns = self._passed_at(stamp_ns)
+            self.get_logger().info(f"passed end_position {self.vparams.end_position:g} m at "
+                                   f"{self._passed_ns / 1e9:.6f} s")
+        if why == "end":
+            self.done = True
+            return True
         return False
 
     # ------------------------------------------------------------------ lockstep
@@ -319,6 +331,14 @@ class VehicleNode(Node):
                 self._handle_rail(self._rail_decoder.decode(data))
         self._cb_time += time.perf_counter() - t0
         self._cb_count += 1
+
+    def _subscribe_predictions(self) -> None:
+        """Lockstep, strong coupling: subscribe ``guideway/rail_prediction`` (again after a reset:
+        the guideway may not forecast any more)."""
+        if self.sub_prediction is None:
+            self.sub_prediction = self.create_subscription(
+                JointState, topics.RAIL_PREDICTION.name, self._on_prediction, sub_qos(topics.RAIL_PREDICTION),
+                raw=True)
 
     @guarded
     def _on_prediction(self, data: bytes) -> None:
@@ -422,6 +442,8 @@ class VehicleNode(Node):
         self._predictions.clear()     # of the run before (the guideway's next ones follow this answer)
         self._forecasts.clear()
         self._forecasting = False
+        if self.mode == "lockstep" and self.coupling == "strong":
+            self._subscribe_predictions()
         self._passed_ns = None
         self._origin_ns = 0
         return True
@@ -454,8 +476,11 @@ class VehicleNode(Node):
         :class:`~maglev_guideway.model.realtime_corrector.ForecastSteps`, exact for the linear
         guideway), and publish their end forces at once (``vehicle/load_plan``). h is the
         forecast's horizon H, or fewer when the run ends inside it (the plan then stops at the
-        step where a one-step exchange would have stopped). Returns t_{k+h}, or None if the run
-        cannot go on."""
+        step where a one-step exchange would have stopped). The steps are one compiled call
+        (:meth:`~maglev_guideway.vehicle.model.VehicleModel.strong_plan`, the same arithmetic)
+        unless the vehicle's state goes out step by step (``vehicle/gaps`` subscribed, e.g.
+        recorded) or the controller has no compiled strong loop. Returns t_{k+h}, or None if the
+        run cannot go on."""
         dt_ns = self._request_dt_ns
         dt = dt_ns / 1e9
         msg = self._forecasts.pop(t_ns)
@@ -469,17 +494,32 @@ class VehicleNode(Node):
             forecast = RailForecast.from_vector(msg.position, n, t, dt, positions)
             forces = np.empty((forecast.horizon, n))
             steps = 0
-            solve = forecast.steps()
             wanted = self._vehicle_state_wanted()
-            for h in range(1, forecast.horizon + 1):
-                if h > 1 and (self.model.violation is not None or self._run_over(t_ns + (h - 1) * dt_ns)):
-                    break       # as a one-step exchange: the run ends at t_{k+h-1}
-                forces[h - 1] = self.model.strong_step(dt, *solve.next()).force
-                solve.choose(forces[h - 1])
-                steps = h
-                self.counters["steps"] += 1
-                self.counters["strong_steps"] += 1
-                self._publish_vehicle_state(t_ns + h * dt_ns, wanted)
+            # as a one-step exchange: the run ends at t_{k+h-1} if it is over then (or after the
+            # step of a gap violation)
+            last = next((h - 1 for h in range(2, forecast.horizon + 1) if self._over_at(t_ns + (h - 1) * dt_ns)),
+                        forecast.horizon)
+            # in one compiled call where it can (the vehicle's state is not published step by step)
+            solved = None if any(wanted) else self.model.strong_plan(dt, forecast, last)
+            if solved is not None:
+                steps = len(solved)
+                forces[:steps] = solved
+                self.counters["steps"] += steps
+                self.counters["strong_steps"] += steps
+                for h in range(2, min(steps + 1, forecast.horizon) + 1):     # what the steps' checks say and do
+                    if self._run_over(t_ns + (h - 1) * dt_ns):
+                        break
+            else:
+                solve = forecast.steps()
+                for h in range(1, last + 1):
+                    if h > 1 and self.model.violation is not None:
+                        break
+                    forces[h - 1] = self.model.strong_step(dt, *solve.next()).force
+                    solve.choose(forces[h - 1])
+                    steps = h
+                    self.counters["steps"] += 1
+                    self.counters["strong_steps"] += 1
+                    self._publish_vehicle_state(t_ns + h * dt_ns, wanted)
         except (WireError, ValueError) as exc:
             return self._fail(f"{topics.RAIL_FORECAST.name} at {t:.6f} s: {exc}")
         except RuntimeError as exc:          # a strong step did not converge
@@ -556,6 +596,11 @@ class VehicleNode(Node):
             if self.mode != "lockstep":
                 self._forecast_raw = data
                 return
+            if not self._forecasting and self.sub_prediction is not None:
+                # the guideway forecasts: a plan answers each request and the prediction beside
+                # the forecast is not read; unsubscribed, the guideway no longer builds it for us
+                self.destroy_subscription(self.sub_prediction)
+                self.sub_prediction = None
             self._forecasting = True
             self._keep(self._forecasts, self._forecast_decoder.decode(data))
 

@@ -128,6 +128,7 @@ def compiled_loop(run: "CoupledRun", mid_rows: FloatArray) -> CompiledLoop | Non
     arrays = run.stepper.kernel_arrays()
     structure = getattr(run.interface, "structure", None)
     plan = structure.kernel_plan if isinstance(structure, InterfaceJacobian) else None
-    if arrays is None or plan is None or run.vehicle.strong_loop(run.dt) is None:
+    loop = run.vehicle.strong_loop(run.dt)
+    if arrays is None or plan is None or loop is None or loop.controller.cars != 1:     # one car body
         return None
     return CompiledLoop(run, arrays, plan, mid_rows)

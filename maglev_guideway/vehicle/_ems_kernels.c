@@ -1022,6 +1022,203 @@ static PyObject *train_strong_solve(PyObject *self, PyObject *args)
     return strong_call(args, 1);
 }
 
+/* plan_solve(params, cars, y, dt, rail, rate, blocks, force, horizon, steps, substeps, tol, max_iterations,
+ *            single_update, last_force, sens, flags_in, limits, gap_min_run, gap_max_run, time, forces,
+ *            rail_end)
+ *   -> (steps_done, code, iterations, last_iterations, last_update, saturated, flags_out, violation)
+ *
+ * A lockstep load plan of vehicle_node (its _plan_answer: ForecastSteps and VehicleModel.strong_step
+ * taken step after step, for EmsController of `cars` cars of the car `params` packs, N magnets) in
+ * one call, on the guideway's rail forecast of t_m (maglev_guideway.model.realtime_corrector):
+ * rail, rate ((H+1) x N): its rows r_{m+h}, rdot_{m+h} (h = 0..H, read); blocks (H(H+1)/2 x 2 x N x N):
+ * [S_{h,j}, S'_{h,j}] in RailForecast.blocks' order (pair(h, j) = h(h-1)/2 + j - 1); force: F_m.
+ * Step h = 1 .. steps (<= H):
+ *   1. r, rdot at its start: the rows h-1 with the forces chosen so far (the rows accumulate
+ *      S_{h',j} (F_{m+j} - F_m) for h' >= j once F_{m+j} is chosen, ForecastSteps.choose);
+ *   2. its RailPrediction (ForecastSteps.next): the force held at F_{m+h-1}, deflection = row h +
+ *      S_{h,h} d and rate = rate row h + S'_{h,h} d with d = F_{m+h-1} - F_m, S_{h,h}, S'_{h,h};
+ *   3. EmsController.strong_step: the guess 2 F_{m+h-1} - F_{m+h-2} (F_{m+h-1} after a reset),
+ *      strong_core, the sensitivities kept while it converges in <= 3 evaluations or were fresh,
+ *      last_force = F_{m+h-1};
+ *   4. VehicleModel's bookkeeping (its time += dt, the running gap extremes, the first violation);
+ *   5. the rows h .. H take F_{m+h} in (step 1).
+ * A gap violation ends the plan after its step (vehicle_node stops there). y, last_force, sens,
+ * gap_min_run, gap_max_run, time (1) are stepped in place; flags_in: bit 0 last_force is set, bit 1
+ * sens is set (flags_out likewise after the plan); limits (2): the gap limits, m (NaN: none checked);
+ * forces (steps x N, written): F_{m+1..}; rail_end (2N, written): r, rdot at the end of the last
+ * step done. code: 0 all steps done, 1 stopped after a violation, 2 a strong step did not converge
+ * (steps_done: those before it; the arrays hold their end), 3 a rail row was not finite (VehicleModel's
+ * ValueError; likewise). violation: None or (step h, magnet index, 0 contact / 1 over max, gap m,
+ * time s). saturated: the bit mask of the last step done (N <= 64). */
+static PyObject *plan_solve(PyObject *self, PyObject *args)
+{
+    PyObject *params_o, *o[13];
+    double dt, tol;
+    Py_ssize_t cars, horizon, steps, substeps, max_it;
+    int single_update, flags_in;
+    if (!PyArg_ParseTuple(args, "OnOdOOOOnnndnpOOiOOOOOO", &params_o, &cars, &o[0], &dt, &o[1], &o[2], &o[3],
+                          &o[4], &horizon, &steps, &substeps, &tol, &max_it, &single_update, &o[5], &o[6],
+                          &flags_in, &o[7], &o[8], &o[9], &o[10], &o[11], &o[12])) {
+        return NULL;
+    }
+    if (cars < 1 || horizon < 1 || steps < 1 || steps > horizon) {
+        PyErr_Format(PyExc_ValueError, "plan_solve: cars = %zd, horizon = %zd, steps = %zd; expected cars >= 1, "
+                     "1 <= steps <= horizon", cars, horizon, steps);
+        return NULL;
+    }
+    if (check_substeps(substeps) < 0) return NULL;
+    if (!(dt > 0.0)) {
+        PyErr_Format(PyExc_ValueError, "plan_solve: dt = %g; expected > 0", dt);
+        return NULL;
+    }
+    Py_buffer pv, b[13];
+    int got[13] = {0};
+    Ems e;
+    if (parse_params(params_o, &pv, &e) < 0) return NULL;
+    const Py_ssize_t n = e.n, N = cars * n, size = 4 * N + 4 * cars, NN = N * N, nsens = 2 * NN + 2 * size * N;
+    const Py_ssize_t rows = (horizon + 1) * N, pairs = horizon * (horizon + 1) / 2;
+    PyObject *result = NULL;
+    double *w = NULL;
+    unsigned char *flags = NULL;
+    Py_ssize_t *piv = NULL;
+    if (N > 64) {
+        PyErr_Format(PyExc_ValueError, "plan_solve: %zd magnets; at most 64 (the saturation mask)", N);
+        goto done;
+    }
+    {
+        /* y rail rate blocks force last_force sens limits gap_min_run gap_max_run time forces rail_end */
+        const struct { Py_ssize_t count; int writable; const char *name; } spec[13] = {
+            {size, 1, "y"}, {rows, 0, "rail"}, {rows, 0, "rate"}, {pairs * 2 * NN, 0, "blocks"}, {N, 0, "force"},
+            {N, 1, "last_force"}, {nsens, 1, "sens"}, {2, 0, "limits"}, {N, 1, "gap_min_run"},
+            {N, 1, "gap_max_run"}, {1, 1, "time"}, {steps * N, 1, "forces"}, {2 * N, 1, "rail_end"},
+        };
+        for (int i = 0; i < 13; i++) {
+            const int flags_buf = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (spec[i].writable ? PyBUF_WRITABLE : 0);
+            if (PyObject_GetBuffer(o[i], &b[i], flags_buf) != 0) {
+                PyErr_Format(PyExc_ValueError, "plan_solve: %s: expected a C-contiguous float64 array%s", spec[i].name,
+                             spec[i].writable ? " (writable)" : "");
+                goto done;
+            }
+            got[i] = 1;
+            const char *fmt = b[i].format ? b[i].format : "B";
+            if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+            if (strcmp(fmt, "d") != 0 || b[i].len != spec[i].count * (Py_ssize_t)sizeof(double)) {
+                PyErr_Format(PyExc_ValueError, "plan_solve: %s: expected %zd float64 values", spec[i].name,
+                             spec[i].count);
+                goto done;
+            }
+        }
+    }
+    w = malloc((size_t)(2 * rows + 2 * size + 8 * N + STRONG_SCRATCH(n, cars)) * sizeof(double));
+    flags = calloc((size_t)(2 * N), 1);
+    piv = malloc((size_t)N * sizeof(Py_ssize_t));
+    if (!w || !flags || !piv) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    {
+        double *R = w, *V = R + rows, *y1 = V + rows, *yk = y1 + size, *d = yk + size, *held = d + N;
+        double *f = held + N, *defl = f + N, *rate = defl + N, *r1 = rate + N, *v1 = r1 + N, *gmin = v1 + N;
+        double *gmax = gmin + N, *core = gmax + N;
+        double *y = b[0].buf, *last = b[5].buf, *sens = b[6].buf, *run_min = b[8].buf, *run_max = b[9].buf;
+        double *time = b[10].buf, *forces = b[11].buf, *rail_end = b[12].buf;
+        const double *blocks = b[3].buf, *fm = b[4].buf, *limits = b[7].buf;
+        const int has_limits = !(limits[0] != limits[0]);
+        int have_last = flags_in & 1, have_sens = (flags_in >> 1) & 1, code = 0, violation_kind = 0;
+        Py_ssize_t h = 1, done_steps = 0, iterations = 0, last_iterations = 0, violation_magnet = 0;
+        long long violation_step = -1;
+        double last_update = 0.0, violation_gap = 0.0, violation_time = 0.0;
+        memcpy(R, b[1].buf, (size_t)rows * sizeof(double));
+        memcpy(V, b[2].buf, (size_t)rows * sizeof(double));
+        memcpy(held, fm, (size_t)N * sizeof(double));
+        Py_BEGIN_ALLOW_THREADS
+        for (h = 1; h <= steps; h++) {
+            const double *r0 = R + (h - 1) * N, *v0 = V + (h - 1) * N;
+            int finite = 1;
+            for (Py_ssize_t a = 0; a < N; a++) if (!isfinite(r0[a]) || !isfinite(v0[a])) finite = 0;
+            if (!finite) { code = 3; break; }
+            const double *S = blocks + ((h * (h - 1) / 2 + h - 1) * 2) * NN, *Sp = S + NN;
+            for (Py_ssize_t a = 0; a < N; a++) d[a] = held[a] - fm[a];
+            affine(N, R + h * N, S, d, defl);
+            affine(N, V + h * N, Sp, d, rate);
+            for (Py_ssize_t a = 0; a < N; a++) f[a] = have_last ? 2.0 * held[a] - last[a] : held[a];
+            memcpy(yk, y, (size_t)size * sizeof(double));
+            StrongInfo info;
+            strong_core(&e, cars, yk, dt, r0, v0, held, defl, rate, S, Sp, substeps, f, sens, &have_sens, tol, max_it,
+                        single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
+            last_update = info.update;
+            if (!info.converged) { code = 2; break; }
+            iterations += info.iterations;
+            last_iterations = info.iterations;
+            if (!(info.iterations <= 3 || info.fresh)) have_sens = 0;
+            memcpy(last, held, (size_t)N * sizeof(double));
+            have_last = 1;
+            memcpy(y, y1, (size_t)size * sizeof(double));
+            time[0] += dt;
+            for (Py_ssize_t a = 0; a < N; a++) {
+                run_min[a] = run_min[a] < gmin[a] ? run_min[a] : gmin[a];   /* a if a < b else b */
+                run_max[a] = run_max[a] > gmax[a] ? run_max[a] : gmax[a];
+            }
+            if (violation_step < 0 && has_limits) {      /* VehicleModel._check_gaps: the first extreme */
+                Py_ssize_t jl = 0, jh = 0;
+                for (Py_ssize_t a = 1; a < N; a++) {
+                    if (gmin[a] < gmin[jl]) jl = a;
+                    if (gmax[a] > gmax[jh]) jh = a;
+                }
+                if (gmin[jl] <= limits[0]) {
+                    violation_step = h; violation_magnet = jl; violation_kind = 0;
+                    violation_gap = gmin[jl]; violation_time = time[0];
+                } else if (gmax[jh] >= limits[1]) {
+                    violation_step = h; violation_magnet = jh; violation_kind = 1;
+                    violation_gap = gmax[jh]; violation_time = time[0];
+                }
+            }
+            memcpy(forces + (h - 1) * N, f, (size_t)N * sizeof(double));
+            memcpy(rail_end, r1, (size_t)N * sizeof(double));
+            memcpy(rail_end + N, v1, (size_t)N * sizeof(double));
+            done_steps = h;
+            /* the rows h .. H take F_{m+h} in (ForecastSteps.choose: the product, then the sum) */
+            for (Py_ssize_t a = 0; a < N; a++) d[a] = f[a] - fm[a];
+            for (Py_ssize_t h2 = h; h2 <= horizon; h2++) {
+                const double *S2 = blocks + ((h2 * (h2 - 1) / 2 + h - 1) * 2) * NN, *Sp2 = S2 + NN;
+                double *rr = R + h2 * N, *vv = V + h2 * N;
+                for (Py_ssize_t a = 0; a < N; a++) {
+                    double acc = 0.0, accv = 0.0;
+                    for (Py_ssize_t c = 0; c < N; c++) {
+                        acc += S2[a * N + c] * d[c];
+                        accv += Sp2[a * N + c] * d[c];
+                    }
+                    rr[a] = rr[a] + acc;
+                    vv[a] = vv[a] + accv;
+                }
+            }
+            memcpy(held, f, (size_t)N * sizeof(double));
+            if (violation_step >= 0) {
+                if (h < steps) code = 1;
+                break;
+            }
+        }
+        Py_END_ALLOW_THREADS
+        PyObject *mask = mask_of(flags, N);
+        PyObject *viol = violation_step < 0 ? (Py_INCREF(Py_None), Py_None)
+                         : Py_BuildValue("(Lnidd)", violation_step, violation_magnet, violation_kind, violation_gap,
+                                         violation_time);
+        if (mask && viol) {
+            result = Py_BuildValue("(ninndOiO)", done_steps, code, iterations, last_iterations, last_update, mask,
+                                   have_last | (have_sens << 1), viol);
+        }
+        Py_XDECREF(mask);
+        Py_XDECREF(viol);
+    }
+done:
+    free(w);
+    free(flags);
+    free(piv);
+    for (int i = 0; i < 13; i++) if (got[i]) PyBuffer_Release(&b[i]);
+    PyBuffer_Release(&pv);
+    return result;
+}
+
 #ifndef MAGLEV_KERNEL_CORES_ONLY
 static PyMethodDef methods[] = {
     {"integrate", integrate, METH_VARARGS,
@@ -1037,6 +1234,11 @@ static PyMethodDef methods[] = {
      "train_strong_solve(params, cars, y, dt, r0, v0, force, deflection, rate, S, S', substeps, guess, sens, tol, "
      "max_iterations, single_update, out, sens_out) -> as strong_solve: strong.solve_strong_step of a TrainDynamics "
      "of `cars` cars of the car `params` packs."},
+    {"plan_solve", plan_solve, METH_VARARGS,
+     "plan_solve(params, cars, y, dt, rail, rate, blocks, force, horizon, steps, substeps, tol, max_iterations, "
+     "single_update, last_force, sens, flags_in, limits, gap_min_run, gap_max_run, time, forces, rail_end) -> "
+     "(steps_done, code, iterations, last_iterations, last_update, saturated, flags_out, violation): a lockstep "
+     "load plan's strong steps against a rail forecast."},
     {"outputs", outputs, METH_VARARGS,
      "outputs(params, y, zr, vr, out, flags): the algebraic outputs of EmsDynamics.outputs, rows in EmsOutputs' "
      "order."},

@@ -37,12 +37,15 @@ from .body import BodyMotion, CarBody
 from .controller import StepRecord, VehicleController
 from .controllers import controller_class
 from .controllers.ems import RK4_STABILITY_MARGIN, StrongLoopState
+from . import ems_kernels
 from .ems import EmsDynamics
 from .params import VehicleConfigError, VehicleParams
+from .strong import FORCE_TOLERANCE, MAX_ITERATIONS, _not_converged
 from .train import TrainDynamics, train_magnets
 
 if TYPE_CHECKING:
     from ..model.interface import RailPrediction
+    from ..model.realtime_corrector import RailForecast
 
 __all__ = [
     "GapState",
@@ -56,6 +59,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+#: plan_solve's result codes (vehicle/_ems_kernels.c) that end a plan with an error.
+_PLAN_NOT_CONVERGED, _PLAN_NOT_FINITE = 2, 3
 
 #: s, tolerance when checking that magnet_loads(t) is asked at the model's own time (EMS).
 TIME_TOLERANCE: float = 1.0e-6
@@ -461,6 +467,53 @@ class VehicleModel:
             _, j, kind, gap, t = violation
             self._violation = GapViolation(float(t), self._names[int(j)],
                                            GapState.CONTACT if kind == 0 else GapState.OVER_MAX, float(gap))
+
+    def strong_plan(self, dt: float, forecast: "RailForecast", steps: int) -> FloatArray | None:
+        """The strong steps t_m → … → t_{m+h} (h = ``steps`` ≤ H) of a lockstep load plan against the
+        guideway's ``forecast`` of t_m (its dt = ``dt`` s), in one call of the extension's
+        ``plan_solve``: what :class:`~maglev_guideway.model.realtime_corrector.ForecastSteps` and
+        :meth:`strong_step` do step after step (the same operations, sums in the same order), and
+        the model left as they leave it. Returns the forces F_{m+1..} (N, (steps done, n)): fewer
+        than ``steps`` after the step with the first gap violation. None, with nothing stepped,
+        where the call cannot take the plan (no compiled strong loop: not an EMS car, or the
+        extension not built; a violation already seen, with which the plan stops after one step):
+        the caller then takes the steps one by one.
+
+        Raises:
+            ValueError: a forecast for another dt or magnet count, or steps out of 1..H; a rail
+                row under the magnets not finite (after the steps before it).
+            RuntimeError: a strong step did not converge (after the steps before it).
+        """
+        n, big = self._n, forecast.horizon
+        if abs(forecast.dt - dt) > 1e-12 * max(dt, 1.0) or forecast.count != n:
+            raise ValueError(f"rail forecast for dt = {forecast.dt!r} s and {forecast.count} magnets; "
+                             f"the step is dt = {dt!r} s with {n} magnets")
+        if not 1 <= steps <= big:
+            raise ValueError(f"steps = {steps}; allowed: 1 .. {big} (the forecast's horizon)")
+        kernel = getattr(ems_kernels.compiled, "plan_solve", None)
+        loop = self.strong_loop(dt) if kernel is not None and self._violation is None else None
+        if loop is None:
+            return None
+        c, dyn = loop.controller, self.dynamics
+        assert dyn is not None
+        tol = FORCE_TOLERANCE * max(dyn.F_static, 1.0)
+        forces, rail_end = np.empty((steps, n)), np.empty(2 * n)
+        done, code, _, last_iterations, update, saturated, flags, violation = kernel(
+            c.parameters, c.cars, c.state, float(dt), np.ascontiguousarray(forecast.rail),
+            np.ascontiguousarray(forecast.rate), np.ascontiguousarray(forecast.blocks),
+            np.ascontiguousarray(forecast.force, dtype=float), big, int(steps), c.substeps, tol, MAX_ITERATIONS,
+            c.single_update, c.last_force, c.sensitivities, int(c.has_last_force) | (int(c.has_sensitivities) << 1),
+            loop.limits, loop.gap_min, loop.gap_max, loop.time, forces, rail_end)
+        c.has_last_force, c.has_sensitivities = bool(flags & 1), bool(flags & 2)
+        if done:
+            self.resume_strong_loop(loop, done, rail_end[:n], rail_end[n:], saturated, last_iterations, violation)
+        else:       # nothing stepped: the controller's own state is unchanged, as strong_step raising
+            self._ctrl.resume_strong_loop(loop.controller)        # type: ignore[attr-defined]
+        if code == _PLAN_NOT_FINITE:
+            raise ValueError(f"rail under the magnets at t = {self._t:.6g} s has non-finite values")
+        if code == _PLAN_NOT_CONVERGED:
+            raise _not_converged(MAX_ITERATIONS, update, tol)
+        return forces[:done]
 
     def coupling(self, requested: str = "auto") -> str:
         """The lockstep coupling scheme for ``requested`` (``auto``, ``strong`` or ``explicit``):

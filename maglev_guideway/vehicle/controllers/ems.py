@@ -16,7 +16,9 @@ A train (``train.cars`` > 1) is the same controller over :class:`~maglev_guidewa
 every car's magnets, one body per car (:attr:`EmsController.car_bodies`), the strong step solving
 every magnet's force of the train together (:func:`~maglev_guideway.vehicle.strong.solve_strong_step`:
 the extension's ``train_strong_solve``, car by car where the cars are independent). The
-monolithic run's compiled loop (:meth:`EmsController.strong_loop_state`) takes one car.
+monolithic run's compiled loop (:meth:`EmsController.strong_loop_state`) takes one car; a
+lockstep load plan solved in one call (:meth:`~maglev_guideway.vehicle.model.VehicleModel.strong_plan`)
+takes a train too.
 """
 from __future__ import annotations
 
@@ -53,14 +55,15 @@ class StrongLoopState:
     compiled loop that takes its place (:mod:`maglev_guideway.studies.compiled_run`; the arrays are
     stepped in place there and handed back with :meth:`EmsController.resume_strong_loop`)."""
 
-    parameters: NDArray[np.float64]     #: EmsDynamics.kernel_parameters
-    state: NDArray[np.float64]          #: y_k (the layout of EmsDynamics)
+    parameters: NDArray[np.float64]     #: EmsDynamics.kernel_parameters (of every car: a train's are identical)
+    state: NDArray[np.float64]          #: y_k (the layout of EmsDynamics, or of TrainDynamics)
     last_force: NDArray[np.float64]     #: N, F_{k-1} per magnet (valid when ``has_last_force``)
     has_last_force: bool                #: False after a reset: the next guess is F_k itself
     sensitivities: NDArray[np.float64]  #: D_r, D_v (n × n), Y_r, Y_v (size × n), flat, row-major
     has_sensitivities: bool             #: False: the next step computes them afresh
     substeps: int                       #: RK4 substeps per step
     single_update: bool                 #: see solve_strong_step
+    cars: int = 1                       #: identical cars of ``parameters`` (a train: TrainDynamics.car_count)
 
 
 class EmsController:
@@ -141,22 +144,23 @@ class EmsController:
         return StepRecord(res.gap_min, res.gap_max, res.saturated, force=res.force, rail=res.rail,
                           rail_rate=res.rail_rate, iterations=res.iterations)
 
-    def strong_loop_state(self, dt: float) -> StrongLoopState | None:
-        """The strong step's state for a compiled loop of steps of ``dt`` s (None for a train: the
-        extension's solve takes one car body). Checks the RK4 substep as :meth:`strong_step` does."""
-        if self._train:
-            return None
+    def strong_loop_state(self, dt: float) -> StrongLoopState:
+        """The strong step's state for a compiled loop of steps of ``dt`` s (a train: its cars'
+        one packed car and their number, as ``train_strong_solve`` takes them). Checks the RK4
+        substep as :meth:`strong_step` does."""
         self._check_substep_once(dt)
         dyn = self._dyn
-        assert isinstance(dyn, EmsDynamics)
         n, size = self._n, dyn.size
         sens = np.zeros(2 * n * n + 2 * size * n)
         if self._sens is not None:
             sens[:] = np.concatenate([np.ravel(a) for a in self._sens])
         last = np.zeros(n) if self._last_force is None else np.array(self._last_force, dtype=float)
-        return StrongLoopState(dyn.kernel_parameters, np.array(self._y, dtype=float), last,
-                               self._last_force is not None, sens, self._sens is not None, self._substeps,
-                               self.single_update)
+        if isinstance(dyn, TrainDynamics):
+            parameters, cars = dyn.cars[0].kernel_parameters, dyn.car_count
+        else:
+            parameters, cars = dyn.kernel_parameters, 1
+        return StrongLoopState(parameters, np.array(self._y, dtype=float), last, self._last_force is not None, sens,
+                               self._sens is not None, self._substeps, self.single_update, cars)
 
     def resume_strong_loop(self, loop: StrongLoopState) -> None:
         """Take back the state a compiled loop stepped (the inverse of :meth:`strong_loop_state`)."""
