@@ -557,12 +557,15 @@ static inline __attribute__((always_inline)) void outer_block4(const int nv, Py_
     }
 }
 
-/* One row x (4 nv) columns (nv = 1 or 2 literal). */
+/* One row x (4 nv) columns (nv = 1 .. ROW_VECTORS literal). A row's sums are independent chains
+ * of additions, one per vector of columns: a wide block keeps enough of them in flight that the
+ * adds' latency does not bound the loop (the row products of the strong step have K = 12 .. 68). */
+#define ROW_VECTORS 8
 static inline __attribute__((always_inline)) void outer_block1(const int nv, Py_ssize_t K, const double *A,
                                                                Py_ssize_t lda, const double *B, Py_ssize_t ldb,
                                                                double *C, int accumulate)
 {
-    v4d acc[2];
+    v4d acc[ROW_VECTORS];
     for (int b = 0; b < nv; b++) acc[b] = accumulate ? load4(C + 4 * b) : (v4d){0.0, 0.0, 0.0, 0.0};
     for (Py_ssize_t j = 0; j < K; j++) {
         const double x = A[j * lda], *bj = B + j * ldb;
@@ -591,8 +594,22 @@ MULTIVERSION static void outer_sum(Py_ssize_t M, Py_ssize_t N, Py_ssize_t K, con
     }
     for (; i < M; i++) {
         Py_ssize_t k = 0;
-        for (; k + 8 <= N; k += 8) outer_block1(2, K, A + i, lda, B + k, ldb, C + i * ldc + k, accumulate);
-        for (; k + 4 <= N; k += 4) outer_block1(1, K, A + i, lda, B + k, ldb, C + i * ldc + k, accumulate);
+        for (; k + 4 * ROW_VECTORS <= N; k += 4 * ROW_VECTORS) {
+            outer_block1(ROW_VECTORS, K, A + i, lda, B + k, ldb, C + i * ldc + k, accumulate);
+        }
+        const double *a = A + i, *b = B + k;
+        double *c = C + i * ldc + k;
+        switch ((N - k) / 4) {                           /* the rest of the vectors in one block */
+        case 7: outer_block1(7, K, a, lda, b, ldb, c, accumulate); break;
+        case 6: outer_block1(6, K, a, lda, b, ldb, c, accumulate); break;
+        case 5: outer_block1(5, K, a, lda, b, ldb, c, accumulate); break;
+        case 4: outer_block1(4, K, a, lda, b, ldb, c, accumulate); break;
+        case 3: outer_block1(3, K, a, lda, b, ldb, c, accumulate); break;
+        case 2: outer_block1(2, K, a, lda, b, ldb, c, accumulate); break;
+        case 1: outer_block1(1, K, a, lda, b, ldb, c, accumulate); break;
+        default: break;
+        }
+        k += 4 * ((N - k) / 4);
         for (; k < N; k++) {
             double acc = accumulate ? C[i * ldc + k] : 0.0;
             for (Py_ssize_t j = 0; j < K; j++) acc += A[j * lda + i] * B[j * ldb + k];
