@@ -474,13 +474,14 @@ done:
  * (readout.FootprintSeries). The Chebyshev polynomials of 2x/L - 1 at the (clipped) footprint
  * edges come from the three-term recurrence of add_difference, all edges side by side. Every
  * product is a sum of outer products (outer_sum), each element summing its terms in ascending
- * order (the order of a plain dot product); the internal arrays over magnets are padded with
- * zeros to a multiple of 4 columns.
+ * order (the order of a plain dot product); the internal arrays over magnets are padded to a
+ * multiple of 4 columns (footprint_polynomials: padding footprints that read exactly 0).
  * --------------------------------------------------------------------------------------------- */
 enum { PL_NQ, PL_NL, PL_NF, PL_DEG, PL_SPAN, PL_LENGTH, PL_DT, PL_HEADER };
 
 typedef struct {
     Py_ssize_t nq, ns, nl, nf, deg, width;
+    Py_ssize_t read0;       /* the coordinates below it have no readout: rows of A_int^T, A_defl^T all 0 */
     double span, length, dt, scale, half, inv_l;
     const double *phi_t, *g0_t, *g1_t, *bl_t, *a_int_t, *a_defl_t, *k1, *k2, *k3;
 } Plan;
@@ -517,6 +518,12 @@ static int get_plan(PyObject *obj, Py_buffer *view, Plan *p)
     p->k1 = p->a_defl_t + p->nq * p->deg;
     p->k2 = p->k1 + p->deg * p->nl;
     p->k3 = p->k2 + p->deg * p->nl;
+    for (p->read0 = 0; p->read0 < p->nq; p->read0++) {
+        const double *ri = p->a_int_t + p->read0 * p->deg, *rd = p->a_defl_t + p->read0 * p->deg;
+        Py_ssize_t j = 0;
+        while (j < p->deg && ri[j] == 0.0 && rd[j] == 0.0) j++;
+        if (j < p->deg) break;
+    }
     return 0;
 }
 
@@ -642,39 +649,98 @@ static double on_span(const Plan *p, double e, double v)
     return (e > 0.0 && e < p->span) ? v : 0.0;
 }
 
-/* Doubles of scratch rail_core needs. */
-static size_t rail_scratch(const Plan *p, Py_ssize_t n)
+/* Doubles of scratch rail_series needs (rail_core: rail_scratch). */
+static size_t rail_series_scratch(const Plan *p, Py_ssize_t n)
 {
-    Py_ssize_t m = round4(2 * n);
-    return (size_t)(3 * p->deg + m + p->deg * m + 3 * m);
+    return (size_t)(3 * p->deg + 6 * round4(n));
 }
 
-/* r, rdot (out: n each) of the footprints centred at x (n) moving at v from the state (q, qdot). */
-static void rail_core(const Plan *p, Py_ssize_t n, const double *q, const double *qd, const double *x,
-                      const double *v, double *out, double *ws)
+/* The footprints of magnets centred at x (n), as the columns of the strong coupling's arrays over
+ * edges: the rear edges x - l/2 in [0, n4), the front edges x + l/2 in [n4, 2 n4) (n4 = round4(n));
+ * a padding column is an edge at 0 at both ends, so that its differences T_j(b) - T_j(a) are 0
+ * exactly. t (terms x 2 n4): T_j at the edges (edge_polynomials); edges: 2 n4 doubles of scratch. */
+static void footprint_polynomials(const Plan *p, Py_ssize_t n, const double *x, Py_ssize_t terms, double *edges,
+                                  double *t)
 {
-    const Py_ssize_t deg = p->deg, nq = p->nq, m = round4(2 * n);
-    double *ci = ws, *cd = ci + deg, *cz = cd + deg, *edges = cz + deg, *t = edges + m, *acc = t + deg * m;
-    /* coefficients of Phi q/l, Phi qdot/l, z q/l */
-    outer_sum(1, deg, nq, q, 1, p->a_int_t, deg, ci, deg, 0);
-    outer_sum(1, deg, nq, qd, 1, p->a_int_t, deg, cd, deg, 0);
-    outer_sum(1, deg, nq, q, 1, p->a_defl_t, deg, cz, deg, 0);
-    for (Py_ssize_t e = 0; e < m; e++) edges[e] = 0.0;
+    const Py_ssize_t n4 = round4(n);
+    for (Py_ssize_t e = 0; e < 2 * n4; e++) edges[e] = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
         edges[i] = x[i] - p->half;           /* rear */
-        edges[n + i] = x[i] + p->half;       /* front */
+        edges[n4 + i] = x[i] + p->half;      /* front */
     }
-    edge_polynomials(p, edges, m, deg, t);
+    edge_polynomials(p, edges, 2 * n4, terms, t);
+}
+
+/* d (rows x n4) = T_j(b) - T_j(a) of footprint_polynomials' t (row j = 0: exactly 0, T_0 cancels). */
+static void footprint_differences(Py_ssize_t n4, Py_ssize_t rows, const double *t, double *d)
+{
+    for (Py_ssize_t j = 0; j < rows; j++) {
+        const double *restrict a = t + j * 2 * n4, *restrict b = a + n4;
+        double *restrict dj = d + j * n4;
+        for (Py_ssize_t c = 0; c < n4; c++) dj[c] = b[c] - a[c];
+    }
+}
+
+/* u (nf x n4) = d / l: the load features per unit force of the footprints (ModalGuideway.load_features
+ * of 1/l N/m, transposed) from their footprint_differences d. */
+static void unit_features(const Plan *p, Py_ssize_t n4, const double *d, double *u)
+{
+    for (Py_ssize_t k = 0; k < p->nf * n4; k++) u[k] = d[k] * p->inv_l;
+}
+
+/* out[j] = sum_i u[j * stride + i] f[i] (j < nf, i < n, i ascending): the load features of the
+ * forces f from the features per unit force u (nf rows). */
+static void load_features(const double *u, Py_ssize_t stride, const double *f, Py_ssize_t n, Py_ssize_t nf,
+                          double *out)
+{
+    for (Py_ssize_t j = 0; j < nf; j++) {
+        const double *uj = u + j * stride;
+        double acc = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) acc += uj[i] * f[i];
+        out[j] = acc;
+    }
+}
+
+/* r, rdot (out: n each) of the footprints centred at x (n) moving at v from the state (q, qdot),
+ * given t: footprint_polynomials of x (>= deg rows). The coordinates below p->read0 have no
+ * readout (their rows of A_int^T, A_defl^T are 0: the bridge's), so the coefficient sums start
+ * there: the terms left out are +-0.0 (q finite), which leave a sum from +0.0 unchanged. */
+static void rail_series(const Plan *p, Py_ssize_t n, const double *q, const double *qd, const double *x,
+                        const double *v, const double *t, double *out, double *ws)
+{
+    const Py_ssize_t deg = p->deg, nq = p->nq, r0 = p->read0, n4 = round4(n), m = 2 * n4;
+    double *ci = ws, *cd = ci + deg, *cz = cd + deg, *acc = cz + deg;
+    /* coefficients of Phi q/l, Phi qdot/l, z q/l */
+    outer_sum(1, deg, nq - r0, q + r0, 1, p->a_int_t + r0 * deg, deg, ci, deg, 0);
+    outer_sum(1, deg, nq - r0, qd + r0, 1, p->a_int_t + r0 * deg, deg, cd, deg, 0);
+    outer_sum(1, deg, nq - r0, q + r0, 1, p->a_defl_t + r0 * deg, deg, cz, deg, 0);
     /* the series at every edge: rows (ci, cd, cz) over the edges (rear, then front) */
     outer_sum(1, m, deg, ci, 1, t, m, acc, m, 0);
     outer_sum(1, m, deg, cd, 1, t, m, acc + m, m, 0);
     outer_sum(1, m, deg, cz, 1, t, m, acc + 2 * m, m, 0);
     /* rear and front as products of one shape: a footprint wholly off the span reads 0 */
     for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = acc[n + i] - acc[i];
-        out[n + i] = (acc[m + n + i] - acc[m + i]) + on_span(p, edges[n + i], v[i]) * acc[2 * m + n + i]
-                     - on_span(p, edges[i], v[i]) * acc[2 * m + i];
+        const double a = x[i] - p->half, b = x[i] + p->half;
+        out[i] = acc[n4 + i] - acc[i];
+        out[n + i] = (acc[m + n4 + i] - acc[m + i]) + on_span(p, b, v[i]) * acc[2 * m + n4 + i]
+                     - on_span(p, a, v[i]) * acc[2 * m + i];
     }
+}
+
+/* Doubles of scratch rail_core needs. */
+static size_t rail_scratch(const Plan *p, Py_ssize_t n)
+{
+    const Py_ssize_t m = 2 * round4(n);
+    return rail_series_scratch(p, n) + (size_t)(m + p->deg * m);
+}
+
+/* rail_series of the footprints at x, their polynomials computed here. */
+static void rail_core(const Plan *p, Py_ssize_t n, const double *q, const double *qd, const double *x,
+                      const double *v, double *out, double *ws)
+{
+    double *edges = ws, *t = edges + 2 * round4(n);
+    footprint_polynomials(p, n, x, p->deg, edges, t);
+    rail_series(p, n, q, qd, x, v, t, out, t + p->deg * 2 * round4(n));
 }
 
 /* interface_rail(plan, q, qdot, x, v, out): InterfaceJacobian.rail. out[0..n) = r (m),
@@ -716,85 +782,67 @@ done:
     return result;
 }
 
-/* Doubles of scratch predict_core needs. */
-static size_t predict_scratch(const Plan *p, Py_ssize_t n)
+/* Doubles of scratch predict_from needs. */
+static size_t predict_from_scratch(const Plan *p, Py_ssize_t n)
 {
-    Py_ssize_t np4 = round4(n), m = round4(4 * n);
-    return (size_t)(m + p->width * m + p->nf * np4 + p->width * np4 + p->deg * np4 + 3 * p->nl * np4
-                    + 2 * np4 * np4 + p->nf + 2 * p->nl + 4 * p->ns + 3 * p->deg + 3 * np4 + 2 * p->nq);
+    const Py_ssize_t n4 = round4(n);
+    return (size_t)(p->width * n4 + p->deg * n4 + 3 * n4 + 3 * p->nl * n4 + 2 * n4 * n4 + 2 * p->nl + 4 * p->ns
+                    + 3 * p->deg);
 }
 
-/* x1 = x0 + v dt and the load features per unit force of the footprints at x0 (U_k) and x1
- * (U_{k+1}) into cache (2 nf x n, U_k then U_{k+1}, each nf x n: ModalGuideway.load_features of
- * 1/l N/m, transposed); with q != NULL also the prediction (interface_predict):
+/* The prediction of a step (InterfaceJacobian.predict) from the footprints at x1 = x_{k+1} (n;
+ * t1: their footprint_polynomials, width rows) and s0 = U_k F_k (nf): u1 (nf x n4, written) =
+ * U_{k+1} (unit_features of the footprints at x1) and, with q != NULL, out[n..) = r_hat,
+ * rdot_hat, S, S':
  *
  *   dp = T(b) - T(a), ed = v_b T(b) - v_a T(a) of the footprints [a, b] at x1 (deg x n)
  *   P = B_l U_{k+1} (nl x n);   the rows R = dp^T A_int, R_e = ed^T A_defl (n x nq)
- *   free = (Phi w + Gamma0_l (B_l (U_k F_k))) + Gamma1_l (P F_k)          (w = [q; qdot])
+ *   free = (Phi w + Gamma0_l (B_l s0)) + Gamma1_l (P F_k)          (w = [q; qdot])
  *   r_hat = dp^T (A_int free_q),  rdot_hat = ed^T (A_defl free_q) + dp^T (A_int free_qdot)
- *   S = R Gamma1_q P = (K_1^T dp)^T P,  S' = (K_2^T ed + K_3^T dp)^T P */
-static void predict_core(const Plan *p, Py_ssize_t n, const double *x0, const double *v, const double *f0,
-                         const double *q, const double *qd, double *cache, double *out, double *ws)
+ *   S = R Gamma1_q P = (K_1^T dp)^T P,  S' = (K_2^T ed + K_3^T dp)^T P
+ *
+ * The row j = 0 of dp and U_{k+1} is 0 (T_0 cancels): the sums over it start at j = 1 (its
+ * terms are +-0.0, which leave a sum from +0.0 unchanged); likewise from p->read0 over the
+ * coordinates (rail_series). */
+static void predict_from(const Plan *p, Py_ssize_t n, const double *x1, const double *v, const double *f0,
+                         const double *q, const double *qd, const double *t1, const double *s0, double *u1,
+                         double *out, double *ws)
 {
     const Py_ssize_t ns = p->ns, nq = p->nq, nl = p->nl, nf = p->nf, deg = p->deg, width = p->width;
-    const Py_ssize_t np4 = round4(n), m = round4(4 * n);
-    double *edges = ws, *t = edges + m, *u1p = t + width * m, *dp = u1p + nf * np4, *ed = dp + width * np4;
-    double *P = ed + deg * np4, *Y1 = P + nl * np4, *Y2 = Y1 + nl * np4, *S = Y2 + nl * np4, *Sp = S + np4 * np4;
-    double *s0 = Sp + np4 * np4, *p0 = s0 + nf, *pf = p0 + nl, *fa = pf + nl, *fb = fa + ns, *fc = fb + ns;
-    double *free_ = fc + ns, *ci = free_ + ns, *cd = ci + deg, *cz = cd + deg, *acc = cz + deg;
-    double *u0 = cache, *u1 = cache + nf * n, *x1 = out;
-    for (Py_ssize_t e = 0; e < m; e++) edges[e] = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        x1[i] = x0[i] + v[i] * p->dt;
-        edges[i] = x0[i] - p->half;
-        edges[n + i] = x0[i] + p->half;
-        edges[2 * n + i] = x1[i] - p->half;
-        edges[3 * n + i] = x1[i] + p->half;
-    }
-    edge_polynomials(p, edges, m, width, t);
-    for (Py_ssize_t k = 0; k < nf * np4; k++) u1p[k] = 0.0;
-    for (Py_ssize_t k = 0; k < width * np4; k++) dp[k] = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) { u0[i] = 0.0; u1[i] = 0.0; }   /* T_0 terms cancel */
-    for (Py_ssize_t j = 1; j < width; j++) {
-        const double *tj = t + j * m;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            const double d1 = tj[3 * n + i] - tj[2 * n + i];
-            dp[j * np4 + i] = d1;
-            if (j < nf) {
-                u0[j * n + i] = p->inv_l * (tj[n + i] - tj[i]);
-                u1[j * n + i] = d1 * p->inv_l;
-                u1p[j * np4 + i] = u1[j * n + i];
-            }
-        }
-    }
+    const Py_ssize_t n4 = round4(n), m = 2 * n4, r0 = p->read0;
+    double *dp = ws, *ed = dp + width * n4, *va = ed + deg * n4, *vb = va + n4, *acc = vb + n4;
+    double *P = acc + n4, *Y1 = P + nl * n4, *Y2 = Y1 + nl * n4, *S = Y2 + nl * n4, *Sp = S + n4 * n4;
+    double *p0 = Sp + n4 * n4, *pf = p0 + nl, *fa = pf + nl, *fb = fa + ns, *fc = fb + ns, *free_ = fc + ns;
+    double *ci = free_ + ns, *cd = ci + deg, *cz = cd + deg;
+    footprint_differences(n4, width, t1, dp);
+    unit_features(p, n4, dp, u1);
     if (q == NULL) return;
-    for (Py_ssize_t k = 0; k < deg * np4; k++) ed[k] = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double va = on_span(p, edges[2 * n + i], v[i]), vb = on_span(p, edges[3 * n + i], v[i]);
-        for (Py_ssize_t j = 0; j < deg; j++) ed[j * np4 + i] = vb * t[j * m + 3 * n + i] - va * t[j * m + 2 * n + i];
+    for (Py_ssize_t c = 0; c < n4; c++) {               /* (padding: speed 0, so ed is 0 there too) */
+        va[c] = c < n ? on_span(p, x1[c] - p->half, v[c]) : 0.0;
+        vb[c] = c < n ? on_span(p, x1[c] + p->half, v[c]) : 0.0;
+    }
+    for (Py_ssize_t j = 0; j < deg; j++) {
+        const double *restrict a = t1 + j * m, *restrict b = a + n4;
+        double *restrict e = ed + j * n4;
+        for (Py_ssize_t c = 0; c < n4; c++) e[c] = vb[c] * b[c] - va[c] * a[c];
     }
     /* P = B_l U_{k+1}; Y1 = K_1^T dp; Y2 = K_2^T ed + K_3^T dp; S = Y1^T P, S' = Y2^T P */
-    outer_sum(nl, np4, nf, p->bl_t, nl, u1p, np4, P, np4, 0);
-    outer_sum(nl, np4, deg, p->k1, nl, dp, np4, Y1, np4, 0);
-    outer_sum(nl, np4, deg, p->k2, nl, ed, np4, Y2, np4, 0);
-    outer_sum(nl, np4, deg, p->k3, nl, dp, np4, Y2, np4, 1);
-    outer_sum(np4, np4, nl, Y1, np4, P, np4, S, np4, 0);
-    outer_sum(np4, np4, nl, Y2, np4, P, np4, Sp, np4, 0);
+    outer_sum(nl, n4, nf - 1, p->bl_t + nl, nl, u1 + n4, n4, P, n4, 0);
+    outer_sum(nl, n4, deg - 1, p->k1 + nl, nl, dp + n4, n4, Y1, n4, 0);
+    outer_sum(nl, n4, deg, p->k2, nl, ed, n4, Y2, n4, 0);
+    outer_sum(nl, n4, deg - 1, p->k3 + nl, nl, dp + n4, n4, Y2, n4, 1);
+    outer_sum(n4, n4, nl, Y1, n4, P, n4, S, n4, 0);
+    outer_sum(n4, n4, nl, Y2, n4, P, n4, Sp, n4, 0);
     double *rhat = out + n, *rdhat = rhat + n, *So = rdhat + n, *Spo = So + n * n;
     for (Py_ssize_t i = 0; i < n; i++) {
-        memcpy(So + i * n, S + i * np4, (size_t)n * sizeof(double));
-        memcpy(Spo + i * n, Sp + i * np4, (size_t)n * sizeof(double));
+        memcpy(So + i * n, S + i * n4, (size_t)n * sizeof(double));
+        memcpy(Spo + i * n, Sp + i * n4, (size_t)n * sizeof(double));
     }
-    /* free = (Phi w + Gamma0_l p0) + Gamma1_l (P F_k), p0 = B_l (U_k F_k) */
-    for (Py_ssize_t j = 0; j < nf; j++) s0[j] = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double f = f0[i];
-        for (Py_ssize_t j = 0; j < nf; j++) s0[j] += u0[j * n + i] * f;
-    }
+    /* free = (Phi w + Gamma0_l p0) + Gamma1_l (P F_k), p0 = B_l s0 */
     outer_sum(1, nl, nf, s0, 1, p->bl_t, nl, p0, nl, 0);
     for (Py_ssize_t k = 0; k < nl; k++) {
         double a = 0.0;
-        for (Py_ssize_t i = 0; i < n; i++) a += P[k * np4 + i] * f0[i];
+        for (Py_ssize_t i = 0; i < n; i++) a += P[k * n4 + i] * f0[i];
         pf[k] = a;
     }
     outer_sum(1, ns, nq, q, 1, p->phi_t, ns, fa, ns, 0);
@@ -803,14 +851,43 @@ static void predict_core(const Plan *p, Py_ssize_t n, const double *x0, const do
     outer_sum(1, ns, nl, pf, 1, p->g1_t, ns, fc, ns, 0);
     for (Py_ssize_t r = 0; r < ns; r++) free_[r] = (fa[r] + fb[r]) + fc[r];
     /* r_hat, rdot_hat from the coefficients of the free response */
-    outer_sum(1, deg, nq, free_, 1, p->a_int_t, deg, ci, deg, 0);
-    outer_sum(1, deg, nq, free_ + nq, 1, p->a_int_t, deg, cd, deg, 0);
-    outer_sum(1, deg, nq, free_, 1, p->a_defl_t, deg, cz, deg, 0);
-    outer_sum(1, np4, deg, ci, 1, dp, np4, acc, np4, 0);
+    outer_sum(1, deg, nq - r0, free_ + r0, 1, p->a_int_t + r0 * deg, deg, ci, deg, 0);
+    outer_sum(1, deg, nq - r0, free_ + nq + r0, 1, p->a_int_t + r0 * deg, deg, cd, deg, 0);
+    outer_sum(1, deg, nq - r0, free_ + r0, 1, p->a_defl_t + r0 * deg, deg, cz, deg, 0);
+    outer_sum(1, n4, deg - 1, ci + 1, 1, dp + n4, n4, acc, n4, 0);
     memcpy(rhat, acc, (size_t)n * sizeof(double));
-    outer_sum(1, np4, deg, cz, 1, ed, np4, acc, np4, 0);
-    outer_sum(1, np4, deg, cd, 1, dp, np4, acc, np4, 1);
+    outer_sum(1, n4, deg, cz, 1, ed, n4, acc, n4, 0);
+    outer_sum(1, n4, deg - 1, cd + 1, 1, dp + n4, n4, acc, n4, 1);
     memcpy(rdhat, acc, (size_t)n * sizeof(double));
+}
+
+/* Doubles of scratch predict_core needs. */
+static size_t predict_scratch(const Plan *p, Py_ssize_t n)
+{
+    const Py_ssize_t n4 = round4(n);
+    return predict_from_scratch(p, n) + (size_t)(2 * n4 + (p->nf + p->width) * 2 * n4 + 2 * p->nf * n4 + p->nf);
+}
+
+/* x1 = x0 + v dt (out[0..n)) and the load features per unit force of the footprints at x0 (U_k)
+ * and x1 (U_{k+1}) into cache (2 nf x n, U_k then U_{k+1}, each nf x n); with q != NULL also the
+ * prediction (predict_from, of s0 = U_k F_k: interface_predict). */
+static void predict_core(const Plan *p, Py_ssize_t n, const double *x0, const double *v, const double *f0,
+                         const double *q, const double *qd, double *cache, double *out, double *ws)
+{
+    const Py_ssize_t nf = p->nf, n4 = round4(n), m = 2 * n4;
+    double *edges = ws, *t0 = edges + m, *t1 = t0 + nf * m, *u0 = t1 + p->width * m, *u1 = u0 + nf * n4;
+    double *s0 = u1 + nf * n4, *rest = s0 + nf, *x1 = out;
+    for (Py_ssize_t i = 0; i < n; i++) x1[i] = x0[i] + v[i] * p->dt;
+    footprint_polynomials(p, n, x0, nf, edges, t0);
+    footprint_differences(n4, nf, t0, u0);
+    unit_features(p, n4, u0, u0);
+    footprint_polynomials(p, n, x1, p->width, edges, t1);
+    if (q != NULL) load_features(u0, n4, f0, n, nf, s0);
+    predict_from(p, n, x1, v, f0, q, qd, t1, s0, u1, out, rest);
+    for (Py_ssize_t j = 0; j < nf; j++) {
+        memcpy(cache + j * n, u0 + j * n4, (size_t)n * sizeof(double));
+        memcpy(cache + (nf + j) * n, u1 + j * n4, (size_t)n * sizeof(double));
+    }
 }
 
 /* interface_predict(plan, q, qdot, x0, v, f0, cache, out): InterfaceJacobian.predict (predict_core).
@@ -866,14 +943,8 @@ done:
 static void features_core(const double *u, const double *fs, const double *fe, Py_ssize_t n, Py_ssize_t nf,
                           double *out)
 {
-    for (Py_ssize_t j = 0; j < 2 * nf; j++) out[j] = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double a = fs[i], b = fe[i];
-        for (Py_ssize_t j = 0; j < nf; j++) {
-            out[j] += u[j * n + i] * a;
-            out[nf + j] += u[(nf + j) * n + i] * b;
-        }
-    }
+    load_features(u, n, fs, n, nf, out);
+    load_features(u + nf * n, n, fe, n, nf, out + nf);
 }
 
 /* interface_features(cache, f_start, f_end, out): out (2 x nf) = [U_k f_start; U_{k+1} f_end] of

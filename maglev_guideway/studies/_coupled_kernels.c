@@ -22,14 +22,17 @@
  *     -> (k, code, iterations, last_iterations, last_update, saturated, flags_out, violation)
  *
  * One step t_k -> t_{k+1} (k = k0 .. k_end - 1, k >= 1; CoupledRun.step's strong branch):
- *   1. r_k, rdot_k under the magnets at x_k (InterfaceJacobian.rail: rail_core), plus the
+ *   1. r_k, rdot_k under the magnets at x_k (InterfaceJacobian.rail: rail_core's series from the
+ *      footprints' polynomials at x_k, which step k - 1 computed at its x_{k+1}), plus the
  *      irregularity row k (RailUnderMagnets.rail);
- *   2. the prediction (predict_core: x_{k+1}, r_hat, rdot_hat, S, S'), plus the irregularity row
- *      k + 1 (RailUnderMagnets.predict);
+ *   2. the prediction (predict_core: x_{k+1}, r_hat, rdot_hat, S, S', from the footprints at
+ *      x_{k+1} and s(t_k) = U_k F_k of step k - 1), plus the irregularity row k + 1
+ *      (RailUnderMagnets.predict);
  *   3. the vehicle's strong step (EmsController.strong_step: the guess 2 F_k - F_{k-1}, or F_k after
  *      a reset; strong_core; its sensitivities kept while it converges in <= 3 evaluations or were
  *      fresh), the gap bookkeeping of VehicleModel._stepped and _check_gaps (the first violation);
- *   4. the guideway's strong step (interface_features' sums, then advance: ExactStepper.step_features);
+ *   4. the guideway's strong step (interface_features' sums: s(t_k) from step k - 1, s(t_{k+1});
+ *      then advance: ExactStepper.step_features);
  *   5. the records of run_coupled at k + 1: the probe rows times q, F_{k+1}, y_{k+1}, r_{k+1}.
  *
  * Arguments (float64 C-contiguous buffers unless said): plan, update_t, load_rows as the model's
@@ -125,10 +128,13 @@ static void step_loop(Loop *L)
     double *ws = L->ws;
     unsigned char *flags = L->flags;
     Py_ssize_t *piv = L->piv;
-    double *rail_ws = ws, *pred_ws = rail_ws + rail_scratch(pp, n), *adv = pred_ws + predict_scratch(pp, n);
+    const Py_ssize_t n4 = round4(n), m = 2 * n4, width = pp->width;
+    double *rail_ws = ws, *pred_ws = rail_ws + rail_series_scratch(pp, n);
+    double *adv = pred_ws + predict_from_scratch(pp, n);
     double *y1 = adv + L->z->n_state, *y0 = y1 + size, *rk = y0 + size, *r1 = rk + 2 * n, *v1 = r1 + n;
-    double *gmin = v1 + n, *gmax = gmin + n, *f = gmax + n, *pred = f + n, *cache = pred + 3 * n + 2 * nn;
-    double *core = cache + 2 * nf * n;
+    double *gmin = v1 + n, *gmax = gmin + n, *f = gmax + n, *pred = f + n, *edges = pred + 3 * n + 2 * nn;
+    double *t_now = edges + m, *t_next = t_now + width * m, *u1 = t_next + width * m, *sk = u1 + nf * n4;
+    double *core = sk + nf;
     double *y = L->y, *x = L->x, *force = L->force, *last = L->last, *sens = L->sens;
     const double *v = L->v, *mid_rows = L->mid_rows, *limits = L->limits;
     double *times = L->times, *run_min = L->run_min, *run_max = L->run_max;
@@ -143,10 +149,16 @@ static void step_loop(Loop *L)
     int violation_kind = 0;
     double violation_gap = 0.0, violation_time = 0.0, last_update = 0.0;
     const int has_limits = !(limits[0] != limits[0]);
+    /* The footprints at x_k0: their polynomials and s(t_k0) = U_k0 F_k0. Each step leaves those of
+     * x_{k+1} (t_next, s(t_{k+1})) to the next, which would compute the same doubles from x_{k+1}. */
+    footprint_polynomials(pp, n, x, width, edges, t_now);
+    footprint_differences(n4, nf, t_now, u1);
+    unit_features(pp, n4, u1, u1);
+    load_features(u1, n4, force, n, nf, sk);
     for (k = k0; k < k_end; k++) {
         const double *q = work, *qd = work + nq;
         /* 1. the rail under the magnets at t_k (+ the irregularity at x_k) */
-        rail_core(pp, n, q, qd, x, v, rk, rail_ws);
+        rail_series(pp, n, q, qd, x, v, t_now, rk, rail_ws);
         if (irr) {
             const double *u = irr + k * 2 * n;
             for (Py_ssize_t j = 0; j < 2 * n; j++) rk[j] = rk[j] + u[j];
@@ -155,7 +167,9 @@ static void step_loop(Loop *L)
         for (Py_ssize_t j = 0; j < 2 * n; j++) if (!isfinite(rk[j])) finite = 0;
         if (!finite) { code = RUN_NOT_FINITE; break; }
         /* 2. the prediction of the step with F_k held (+ the irregularity at x_{k+1}) */
-        predict_core(pp, n, x, v, force, q, qd, cache, pred, pred_ws);
+        for (Py_ssize_t i = 0; i < n; i++) pred[i] = x[i] + v[i] * dt;          /* x_{k+1} */
+        footprint_polynomials(pp, n, pred, width, edges, t_next);
+        predict_from(pp, n, pred, v, force, q, qd, t_next, sk, u1, pred, pred_ws);
         if (irr) {
             const double *u = irr + (k + 1) * 2 * n;
             for (Py_ssize_t j = 0; j < 2 * n; j++) pred[n + j] = pred[n + j] + u[j];
@@ -191,8 +205,13 @@ static void step_loop(Loop *L)
             }
         }
         /* 4. the guideway's strong step: features of F_k at x_k and F_{k+1} at x_{k+1}, the update */
-        features_core(cache, force, f, n, nf, features);
+        memcpy(features, sk, (size_t)nf * sizeof(double));
+        load_features(u1, n4, f, n, nf, features + nf);
+        memcpy(sk, features + nf, (size_t)nf * sizeof(double));
         advance_core(update_t, load_rows, work, features, L->z, adv);
+        double *t = t_now;
+        t_now = t_next;
+        t_next = t;
         times[1] += dt;
         memcpy(x, pred, (size_t)n * sizeof(double));
         memcpy(force, f, (size_t)n * sizeof(double));
@@ -314,8 +333,10 @@ static PyObject *coupled_run(PyObject *self, PyObject *args)
         have_iv = 1;
     }
     {
-        const size_t scratch_doubles = rail_scratch(&p, n) + predict_scratch(&p, n) + (size_t)z.n_state
-                                       + (size_t)(2 * size + 12 * n + 2 * nn + 2 * nf * n)
+        const Py_ssize_t m = 2 * round4(n);
+        const size_t scratch_doubles = rail_series_scratch(&p, n) + predict_from_scratch(&p, n) + (size_t)z.n_state
+                                       + (size_t)(2 * size + 10 * n + 2 * nn + m + 2 * p.width * m
+                                                  + nf * round4(n) + nf)
                                        + (size_t)STRONG_SCRATCH(n, 1);
         ws = malloc(scratch_doubles * sizeof(double));
         flags = calloc((size_t)(2 * n), 1);
