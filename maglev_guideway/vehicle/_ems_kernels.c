@@ -665,6 +665,39 @@ static void lu_solve(Py_ssize_t n, const double *lu, const Py_ssize_t *piv, cons
     }
 }
 
+/* Columns cols .. cols + w of row i of jacobian (w = 1, 2 or 4 literal: their sums in registers,
+ * a fixed-length inner loop that the compiler turns into vector operations). */
+static inline __attribute__((always_inline)) void jacobian_block(const int w, Py_ssize_t N, Py_ssize_t i,
+                                                                 Py_ssize_t cols, const double *restrict Dr,
+                                                                 const double *restrict Dv, const double *restrict S,
+                                                                 const double *restrict Sp, double *restrict jac)
+{
+    double t0[4] = {0.0, 0.0, 0.0, 0.0}, t1[4] = {0.0, 0.0, 0.0, 0.0};
+    for (Py_ssize_t j = 0; j < N; j++) {
+        const double a = Dr[i * N + j], b = Dv[i * N + j], *s0 = S + j * N + cols, *s1 = Sp + j * N + cols;
+        if (a == 0.0 && b == 0.0) continue;
+        for (int l = 0; l < w; l++) { t0[l] += a * s0[l]; t1[l] += b * s1[l]; }
+    }
+    for (int l = 0; l < w; l++) jac[i * N + cols + l] = ((i == cols + l ? 1.0 : 0.0) - t0[l]) - t1[l];
+}
+
+/* J = (I - D_r S) - D_v S' (N x N, row-major): J_ik = (delta_ik - sum_j Dr_ij S_jk) - sum_j Dv_ij S'_jk,
+ * each sum over j ascending, a row's columns in blocks of 4 (then 2, 1). The j with Dr_ij = Dv_ij = 0
+ * are skipped (a train's D_r, D_v are block diagonal): their terms are +-0.0, which leave a sum
+ * from +0.0 unchanged. */
+static void jacobian(Py_ssize_t N, const double *Dr, const double *Dv, const double *S, const double *Sp, double *jac)
+{
+    for (Py_ssize_t i = 0; i < N; i++) {
+        Py_ssize_t k = 0;
+        for (; k + 4 <= N; k += 4) jacobian_block(4, N, i, k, Dr, Dv, S, Sp, jac);
+        if (k + 2 <= N) {
+            jacobian_block(2, N, i, k, Dr, Dv, S, Sp, jac);
+            k += 2;
+        }
+        if (k < N) jacobian_block(1, N, i, k, Dr, Dv, S, Sp, jac);
+    }
+}
+
 /* np.minimum / np.maximum of two doubles (a NaN wins). */
 static double min_nan(double a, double b) { return (a != a || b != b) ? NAN : (a < b ? a : b); }
 static double max_nan(double a, double b) { return (a != a || b != b) ? NAN : (a > b ? a : b); }
@@ -826,18 +859,7 @@ static void strong_core(const Ems *e, Py_ssize_t cars, const double *y0, double 
                 }
                 *have_sens = info->fresh = 1;
             }
-            /* J = (I - D_r S) - D_v S' (restrict: the scratch rows alias nothing, so the k loops vectorise) */
-            for (Py_ssize_t i = 0; i < N; i++) {
-                double *restrict row = jac + i * N, *restrict t0 = sdf, *restrict t1 = sdf + N;
-                const double *restrict s0 = S, *restrict s1 = Sp;
-                for (Py_ssize_t k = 0; k < N; k++) { t0[k] = 0.0; t1[k] = 0.0; }
-                for (Py_ssize_t j = 0; j < N; j++) {
-                    const double a = Dr[i * N + j], b = Dv[i * N + j];
-                    if (a == 0.0 && b == 0.0) continue;
-                    for (Py_ssize_t k = 0; k < N; k++) { t0[k] += a * s0[j * N + k]; t1[k] += b * s1[j * N + k]; }
-                }
-                for (Py_ssize_t k = 0; k < N; k++) row[k] = ((i == k ? 1.0 : 0.0) - t0[k]) - t1[k];
-            }
+            jacobian(N, Dr, Dv, S, Sp, jac);
             lu_factor(N, jac, piv);
             have_jac = 1;
         }
