@@ -671,21 +671,34 @@ static void footprint_polynomials(const Plan *p, Py_ssize_t n, const double *x, 
     edge_polynomials(p, edges, 2 * n4, terms, t);
 }
 
-/* d (rows x n4) = T_j(b) - T_j(a) of footprint_polynomials' t (row j = 0: exactly 0, T_0 cancels). */
-static void footprint_differences(Py_ssize_t n4, Py_ssize_t rows, const double *t, double *d)
+/* d (rows x n4) = T_j(b) - T_j(a) of footprint_polynomials' t (row j = 0: exactly 0, T_0 cancels);
+ * n4 a multiple of 4, as the vector loops below over the footprints' columns need. */
+MULTIVERSION static void footprint_differences(Py_ssize_t n4, Py_ssize_t rows, const double *t, double *d)
 {
     for (Py_ssize_t j = 0; j < rows; j++) {
-        const double *restrict a = t + j * 2 * n4, *restrict b = a + n4;
-        double *restrict dj = d + j * n4;
-        for (Py_ssize_t c = 0; c < n4; c++) dj[c] = b[c] - a[c];
+        const double *a = t + j * 2 * n4, *b = a + n4;
+        for (Py_ssize_t c = 0; c < n4; c += 4) store4(d + j * n4 + c, load4(b + c) - load4(a + c));
+    }
+}
+
+/* e (rows x n4) = v_b T_j(b) - v_a T_j(a) of footprint_polynomials' t, the edges' speeds va, vb (n4). */
+MULTIVERSION static void transport_differences(Py_ssize_t n4, Py_ssize_t rows, const double *t, const double *va,
+                                               const double *vb, double *e)
+{
+    for (Py_ssize_t j = 0; j < rows; j++) {
+        const double *a = t + j * 2 * n4, *b = a + n4;
+        for (Py_ssize_t c = 0; c < n4; c += 4) {
+            store4(e + j * n4 + c, load4(vb + c) * load4(b + c) - load4(va + c) * load4(a + c));
+        }
     }
 }
 
 /* u (nf x n4) = d / l: the load features per unit force of the footprints (ModalGuideway.load_features
  * of 1/l N/m, transposed) from their footprint_differences d. */
-static void unit_features(const Plan *p, Py_ssize_t n4, const double *d, double *u)
+MULTIVERSION static void unit_features(const Plan *p, Py_ssize_t n4, const double *d, double *u)
 {
-    for (Py_ssize_t k = 0; k < p->nf * n4; k++) u[k] = d[k] * p->inv_l;
+    const double inv_l = p->inv_l;
+    for (Py_ssize_t k = 0; k < p->nf * n4; k += 4) store4(u + k, load4(d + k) * inv_l);
 }
 
 /* out[j] = sum_i u[j * stride + i] f[i] (j < nf, i < n, i ascending): the load features of the
@@ -809,7 +822,7 @@ static void predict_from(const Plan *p, Py_ssize_t n, const double *x1, const do
                          double *out, double *ws)
 {
     const Py_ssize_t ns = p->ns, nq = p->nq, nl = p->nl, nf = p->nf, deg = p->deg, width = p->width;
-    const Py_ssize_t n4 = round4(n), m = 2 * n4, r0 = p->read0;
+    const Py_ssize_t n4 = round4(n), r0 = p->read0;
     double *dp = ws, *ed = dp + width * n4, *va = ed + deg * n4, *vb = va + n4, *acc = vb + n4;
     double *P = acc + n4, *Y1 = P + nl * n4, *Y2 = Y1 + nl * n4, *S = Y2 + nl * n4, *Sp = S + n4 * n4;
     double *p0 = Sp + n4 * n4, *pf = p0 + nl, *fa = pf + nl, *fb = fa + ns, *fc = fb + ns, *free_ = fc + ns;
@@ -821,11 +834,7 @@ static void predict_from(const Plan *p, Py_ssize_t n, const double *x1, const do
         va[c] = c < n ? on_span(p, x1[c] - p->half, v[c]) : 0.0;
         vb[c] = c < n ? on_span(p, x1[c] + p->half, v[c]) : 0.0;
     }
-    for (Py_ssize_t j = 0; j < deg; j++) {
-        const double *restrict a = t1 + j * m, *restrict b = a + n4;
-        double *restrict e = ed + j * n4;
-        for (Py_ssize_t c = 0; c < n4; c++) e[c] = vb[c] * b[c] - va[c] * a[c];
-    }
+    transport_differences(n4, deg, t1, va, vb, ed);
     /* P = B_l U_{k+1}; Y1 = K_1^T dp; Y2 = K_2^T ed + K_3^T dp; S = Y1^T P, S' = Y2^T P */
     outer_sum(nl, n4, nf - 1, p->bl_t + nl, nl, u1 + n4, n4, P, n4, 0);
     outer_sum(nl, n4, deg - 1, p->k1 + nl, nl, dp + n4, n4, Y1, n4, 0);
