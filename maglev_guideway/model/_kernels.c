@@ -625,9 +625,9 @@ MULTIVERSION static void outer_sum(Py_ssize_t M, Py_ssize_t N, Py_ssize_t K, con
     }
 }
 
-/* t[j * m + e] = T_j(x_e), j < terms, e < m: edge e (m) clipped to the span, mapped to [-1, 1] as
- * add_patch does (clip(e_c 2/L - 1, -1, 1); NaN stays NaN); the recurrences of all edges run side
- * by side. */
+/* t[j * m + e] = T_j(x_e), j < terms, e < m (a multiple of 4): edge e clipped to the span, mapped
+ * to [-1, 1] as add_patch does (clip(e_c 2/L - 1, -1, 1); NaN stays NaN); the recurrences of all
+ * edges run side by side, T_j = (2 x) T_{j-1} - T_{j-2}, 4 edges a vector. */
 MULTIVERSION static void edge_polynomials(const Plan *p, const double *edges, Py_ssize_t m, Py_ssize_t terms,
                                           double *t)
 {
@@ -637,9 +637,9 @@ MULTIVERSION static void edge_polynomials(const Plan *p, const double *edges, Py
         if (terms > 1) t1[e] = clip(clip(edges[e], 0.0, p->span) * p->scale - 1.0, -1.0, 1.0);
     }
     for (Py_ssize_t j = 2; j < terms; j++) {
-        const double *a = t + (j - 2) * m, *b = t + (j - 1) * m, *x = t1;
+        const double *a = t + (j - 2) * m, *b = t + (j - 1) * m;
         double *c = t + j * m;
-        for (Py_ssize_t e = 0; e < m; e++) c[e] = (2.0 * x[e]) * b[e] - a[e];
+        for (Py_ssize_t e = 0; e < m; e += 4) store4(c + e, (2.0 * load4(t1 + e)) * load4(b + e) - load4(a + e));
     }
 }
 
