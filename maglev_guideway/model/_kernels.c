@@ -258,16 +258,20 @@ MULTIVERSION static void outer_sum(Py_ssize_t M, Py_ssize_t N, Py_ssize_t K, con
 
 /* f_r = s_r @ load_rows into the tail of work, then x <- update @ work: each element the sum of its
  * terms in ascending order (column by column of update^T; outer_sum's register blocks over the
- * rows); scratch: n_state doubles. */
+ * rows); scratch: n_state doubles. head: 1 when scratch holds the sums over the first n_state terms
+ * already, Phi x as outer_sum sums it (the strong step's prediction has them: predict_from's phi_w),
+ * which the sums then continue from (the same doubles). */
 static void advance_core(const double *update_t, const double *load_rows, double *work, const double *features,
-                         const StepSizes *z, double *scratch)
+                         const StepSizes *z, int head, double *scratch)
 {
+    const Py_ssize_t ns = z->n_state;
     for (int r = 0; r < 2; r++) {
         outer_sum(1, z->n_loaded, z->n_features, features + r * z->n_features, 1, load_rows, z->n_loaded,
-                  work + z->n_state + r * z->n_loaded, z->n_loaded, 0);
+                  work + ns + r * z->n_loaded, z->n_loaded, 0);
     }
-    outer_sum(1, z->n_state, z->n_work, work, 1, update_t, z->n_state, scratch, z->n_state, 0);
-    memcpy(work, scratch, (size_t)z->n_state * sizeof(double));
+    if (head) outer_sum(1, ns, z->n_work - ns, work + ns, 1, update_t + ns * ns, ns, scratch, ns, 1);
+    else outer_sum(1, ns, z->n_work, work, 1, update_t, ns, scratch, ns, 0);
+    memcpy(work, scratch, (size_t)ns * sizeof(double));
 }
 
 /* advance_core with its scratch from the heap. Returns -1 on allocation failure. */
@@ -279,7 +283,7 @@ static int advance(const double *update_t, const double *load_rows, double *work
         PyErr_NoMemory();
         return -1;
     }
-    advance_core(update_t, load_rows, work, features, z, scratch);
+    advance_core(update_t, load_rows, work, features, z, 0, scratch);
     free(scratch);
     return 0;
 }
@@ -799,14 +803,14 @@ done:
 static size_t predict_from_scratch(const Plan *p, Py_ssize_t n)
 {
     const Py_ssize_t n4 = round4(n);
-    return (size_t)(p->width * n4 + p->deg * n4 + 3 * n4 + 3 * p->nl * n4 + 2 * n4 * n4 + 2 * p->nl + 4 * p->ns
+    return (size_t)(p->width * n4 + p->deg * n4 + 3 * n4 + 3 * p->nl * n4 + 2 * n4 * n4 + 2 * p->nl + 3 * p->ns
                     + 3 * p->deg);
 }
 
 /* The prediction of a step (InterfaceJacobian.predict) from the footprints at x1 = x_{k+1} (n;
  * t1: their footprint_polynomials, width rows) and s0 = U_k F_k (nf): u1 (nf x n4, written) =
  * U_{k+1} (unit_features of the footprints at x1) and, with q != NULL, out[n..) = r_hat,
- * rdot_hat, S, S':
+ * rdot_hat, S, S' and phi_w (ns, written) = Phi w (advance_core's head):
  *
  *   dp = T(b) - T(a), ed = v_b T(b) - v_a T(a) of the footprints [a, b] at x1 (deg x n)
  *   P = B_l U_{k+1} (nl x n);   the rows R = dp^T A_int, R_e = ed^T A_defl (n x nq)
@@ -819,13 +823,13 @@ static size_t predict_from_scratch(const Plan *p, Py_ssize_t n)
  * coordinates (rail_series). */
 static void predict_from(const Plan *p, Py_ssize_t n, const double *x1, const double *v, const double *f0,
                          const double *q, const double *qd, const double *t1, const double *s0, double *u1,
-                         double *out, double *ws)
+                         double *out, double *phi_w, double *ws)
 {
     const Py_ssize_t ns = p->ns, nq = p->nq, nl = p->nl, nf = p->nf, deg = p->deg, width = p->width;
     const Py_ssize_t n4 = round4(n), r0 = p->read0;
     double *dp = ws, *ed = dp + width * n4, *va = ed + deg * n4, *vb = va + n4, *acc = vb + n4;
     double *P = acc + n4, *Y1 = P + nl * n4, *Y2 = Y1 + nl * n4, *S = Y2 + nl * n4, *Sp = S + n4 * n4;
-    double *p0 = Sp + n4 * n4, *pf = p0 + nl, *fa = pf + nl, *fb = fa + ns, *fc = fb + ns, *free_ = fc + ns;
+    double *p0 = Sp + n4 * n4, *pf = p0 + nl, *fa = phi_w, *fb = pf + nl, *fc = fb + ns, *free_ = fc + ns;
     double *ci = free_ + ns, *cd = ci + deg, *cz = cd + deg;
     footprint_differences(n4, width, t1, dp);
     unit_features(p, n4, dp, u1);
@@ -874,7 +878,8 @@ static void predict_from(const Plan *p, Py_ssize_t n, const double *x1, const do
 static size_t predict_scratch(const Plan *p, Py_ssize_t n)
 {
     const Py_ssize_t n4 = round4(n);
-    return predict_from_scratch(p, n) + (size_t)(2 * n4 + (p->nf + p->width) * 2 * n4 + 2 * p->nf * n4 + p->nf);
+    return predict_from_scratch(p, n) + (size_t)(2 * n4 + (p->nf + p->width) * 2 * n4 + 2 * p->nf * n4 + p->nf
+                                                 + p->ns);
 }
 
 /* x1 = x0 + v dt (out[0..n)) and the load features per unit force of the footprints at x0 (U_k)
@@ -885,14 +890,14 @@ static void predict_core(const Plan *p, Py_ssize_t n, const double *x0, const do
 {
     const Py_ssize_t nf = p->nf, n4 = round4(n), m = 2 * n4;
     double *edges = ws, *t0 = edges + m, *t1 = t0 + nf * m, *u0 = t1 + p->width * m, *u1 = u0 + nf * n4;
-    double *s0 = u1 + nf * n4, *rest = s0 + nf, *x1 = out;
+    double *s0 = u1 + nf * n4, *phi_w = s0 + nf, *rest = phi_w + p->ns, *x1 = out;
     for (Py_ssize_t i = 0; i < n; i++) x1[i] = x0[i] + v[i] * p->dt;
     footprint_polynomials(p, n, x0, nf, edges, t0);
     footprint_differences(n4, nf, t0, u0);
     unit_features(p, n4, u0, u0);
     footprint_polynomials(p, n, x1, p->width, edges, t1);
     if (q != NULL) load_features(u0, n4, f0, n, nf, s0);
-    predict_from(p, n, x1, v, f0, q, qd, t1, s0, u1, out, rest);
+    predict_from(p, n, x1, v, f0, q, qd, t1, s0, u1, out, phi_w, rest);
     for (Py_ssize_t j = 0; j < nf; j++) {
         memcpy(cache + j * n, u0 + j * n4, (size_t)n * sizeof(double));
         memcpy(cache + (nf + j) * n, u1 + j * n4, (size_t)n * sizeof(double));

@@ -99,6 +99,7 @@ typedef struct {
     Py_ssize_t n, size, nn, nf, nq, probes, substeps, max_it, k0, k_end;
     double tol;
     int single_update, stop_on_violation;
+    int phi_shared;         /* update_t's state rows are the plan's Phi^T, bit for bit */
     double *ws;
     unsigned char *flags;
     Py_ssize_t *piv;
@@ -169,7 +170,7 @@ static void step_loop(Loop *L)
         /* 2. the prediction of the step with F_k held (+ the irregularity at x_{k+1}) */
         for (Py_ssize_t i = 0; i < n; i++) pred[i] = x[i] + v[i] * dt;          /* x_{k+1} */
         footprint_polynomials(pp, n, pred, width, edges, t_next);
-        predict_from(pp, n, pred, v, force, q, qd, t_next, sk, u1, pred, pred_ws);
+        predict_from(pp, n, pred, v, force, q, qd, t_next, sk, u1, pred, adv, pred_ws);
         if (irr) {
             const double *u = irr + (k + 1) * 2 * n;
             for (Py_ssize_t j = 0; j < 2 * n; j++) pred[n + j] = pred[n + j] + u[j];
@@ -208,7 +209,7 @@ static void step_loop(Loop *L)
         memcpy(features, sk, (size_t)nf * sizeof(double));
         load_features(u1, n4, f, n, nf, features + nf);
         memcpy(sk, features + nf, (size_t)nf * sizeof(double));
-        advance_core(update_t, load_rows, work, features, L->z, adv);
+        advance_core(update_t, load_rows, work, features, L->z, L->phi_shared, adv);
         double *t = t_now;
         t_now = t_next;
         t_next = t;
@@ -350,7 +351,8 @@ static PyObject *coupled_run(PyObject *self, PyObject *args)
         Loop L = {
             .p = &p, .e = &e, .z = &z, .n = n, .size = size, .nn = nn, .nf = nf, .nq = nq, .probes = probes,
             .substeps = substeps, .max_it = max_it, .k0 = k0, .k_end = k_end, .tol = tol,
-            .single_update = single_update, .stop_on_violation = stop_on_violation, .ws = ws, .flags = flags,
+            .single_update = single_update, .stop_on_violation = stop_on_violation,
+            .phi_shared = memcmp(b[1].buf, p.phi_t, (size_t)(p.ns * p.ns) * sizeof(double)) == 0, .ws = ws, .flags = flags,
             .piv = piv, .y = b[6].buf, .x = b[7].buf, .force = b[9].buf, .last = b[10].buf, .sens = b[11].buf,
             .times = b[13].buf, .run_min = b[14].buf, .run_max = b[15].buf, .mids = b[17].buf, .forces = b[18].buf,
             .states = b[19].buf, .rails = b[20].buf, .rail_end = b[21].buf, .work = b[3].buf, .features = b[4].buf,
