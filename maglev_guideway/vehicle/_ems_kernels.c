@@ -417,8 +417,7 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
 {
     const Py_ssize_t n = e->n, size = 4 * n + 4;
     double *k1 = w, *k2 = k1 + size, *k3 = k2 + size, *k4 = k3 + size, *tmp = k4 + size;
-    double *dr = tmp + size, *dv = dr + n, *ra = dv + n, *va = ra + n, *rm = va + n, *vm = rm + n;
-    double *rb = vm + n, *vb = rb + n;
+    double *dr = tmp + size, *dv = dr + n, *rm = dv + n, *vm = rm + n, *rail = vm + n;   /* rail: 2 x (2n) */
     const double h = dt / (double)substeps, hh = 0.5 * h, inv_dt = 1.0 / dt;
     memset(flags, 0, (size_t)n);
     for (Py_ssize_t j = 0; j < n; j++) {
@@ -426,9 +425,9 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
         dv[j] = v1[j] - v0[j];
         gmin[j] = e->c0 + y[j] - r0[j];
         gmax[j] = gmin[j];
-        ra[j] = r0[j];
-        va[j] = v0[j];
     }
+    /* the rail at a substep's start is the last one's end (the two halves of `rail` in turn) */
+    const double *ra = r0, *va = v0;
     for (Py_ssize_t k = 0; k < substeps; k++) {
         const double tau = (double)k * h;
         double s = (tau + hh) * inv_dt;
@@ -436,19 +435,20 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
             rm[j] = r0[j] + s * dr[j];
             vm[j] = v0[j] + s * dv[j];
         }
-        if (k == substeps - 1) {
-            memcpy(rb, r1, (size_t)n * sizeof(double));
-            memcpy(vb, v1, (size_t)n * sizeof(double));
-        } else {
+        const double *rb = r1, *vb = v1;
+        if (k < substeps - 1) {
+            double *rn = rail + (k % 2) * 2 * n, *vn = rn + n;
             s = (tau + h) * inv_dt;
             for (Py_ssize_t j = 0; j < n; j++) {
-                rb[j] = r0[j] + s * dr[j];
-                vb[j] = v0[j] + s * dv[j];
+                rn[j] = r0[j] + s * dr[j];
+                vn[j] = v0[j] + s * dv[j];
             }
+            rb = rn;
+            vb = vn;
         }
         rk4_substep(e, y, h, ra, va, rm, vm, rb, vb, k1, k2, k3, k4, tmp, gmin, gmax, flags);
-        memcpy(ra, rb, (size_t)n * sizeof(double));
-        memcpy(va, vb, (size_t)n * sizeof(double));
+        ra = rb;
+        va = vb;
     }
 }
 
