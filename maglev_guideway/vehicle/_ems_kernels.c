@@ -417,8 +417,7 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
 {
     const Py_ssize_t n = e->n, size = 4 * n + 4;
     double *k1 = w, *k2 = k1 + size, *k3 = k2 + size, *k4 = k3 + size, *tmp = k4 + size;
-    double *dr = tmp + size, *dv = dr + n, *ra = dv + n, *va = ra + n, *rm = va + n, *vm = rm + n;
-    double *rb = vm + n, *vb = rb + n;
+    double *dr = tmp + size, *dv = dr + n, *rm = dv + n, *vm = rm + n, *rail = vm + n;   /* rail: 2 x (2n) */
     const double h = dt / (double)substeps, hh = 0.5 * h, inv_dt = 1.0 / dt;
     memset(flags, 0, (size_t)n);
     for (Py_ssize_t j = 0; j < n; j++) {
@@ -426,9 +425,9 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
         dv[j] = v1[j] - v0[j];
         gmin[j] = e->c0 + y[j] - r0[j];
         gmax[j] = gmin[j];
-        ra[j] = r0[j];
-        va[j] = v0[j];
     }
+    /* the rail at a substep's start is the last one's end (the two halves of `rail` in turn) */
+    const double *ra = r0, *va = v0;
     for (Py_ssize_t k = 0; k < substeps; k++) {
         const double tau = (double)k * h;
         double s = (tau + hh) * inv_dt;
@@ -436,19 +435,20 @@ static void ramp_core(const Ems *e, double *y, double dt, const double *r0, cons
             rm[j] = r0[j] + s * dr[j];
             vm[j] = v0[j] + s * dv[j];
         }
-        if (k == substeps - 1) {
-            memcpy(rb, r1, (size_t)n * sizeof(double));
-            memcpy(vb, v1, (size_t)n * sizeof(double));
-        } else {
+        const double *rb = r1, *vb = v1;
+        if (k < substeps - 1) {
+            double *rn = rail + (k % 2) * 2 * n, *vn = rn + n;
             s = (tau + h) * inv_dt;
             for (Py_ssize_t j = 0; j < n; j++) {
-                rb[j] = r0[j] + s * dr[j];
-                vb[j] = v0[j] + s * dv[j];
+                rn[j] = r0[j] + s * dr[j];
+                vn[j] = v0[j] + s * dv[j];
             }
+            rb = rn;
+            vb = vn;
         }
         rk4_substep(e, y, h, ra, va, rm, vm, rb, vb, k1, k2, k3, k4, tmp, gmin, gmax, flags);
-        memcpy(ra, rb, (size_t)n * sizeof(double));
-        memcpy(va, vb, (size_t)n * sizeof(double));
+        ra = rb;
+        va = vb;
     }
 }
 
@@ -665,6 +665,39 @@ static void lu_solve(Py_ssize_t n, const double *lu, const Py_ssize_t *piv, cons
     }
 }
 
+/* Columns cols .. cols + w of row i of jacobian (w = 1, 2 or 4 literal: their sums in registers,
+ * a fixed-length inner loop that the compiler turns into vector operations). */
+static inline __attribute__((always_inline)) void jacobian_block(const int w, Py_ssize_t N, Py_ssize_t i,
+                                                                 Py_ssize_t cols, const double *restrict Dr,
+                                                                 const double *restrict Dv, const double *restrict S,
+                                                                 const double *restrict Sp, double *restrict jac)
+{
+    double t0[4] = {0.0, 0.0, 0.0, 0.0}, t1[4] = {0.0, 0.0, 0.0, 0.0};
+    for (Py_ssize_t j = 0; j < N; j++) {
+        const double a = Dr[i * N + j], b = Dv[i * N + j], *s0 = S + j * N + cols, *s1 = Sp + j * N + cols;
+        if (a == 0.0 && b == 0.0) continue;
+        for (int l = 0; l < w; l++) { t0[l] += a * s0[l]; t1[l] += b * s1[l]; }
+    }
+    for (int l = 0; l < w; l++) jac[i * N + cols + l] = ((i == cols + l ? 1.0 : 0.0) - t0[l]) - t1[l];
+}
+
+/* J = (I - D_r S) - D_v S' (N x N, row-major): J_ik = (delta_ik - sum_j Dr_ij S_jk) - sum_j Dv_ij S'_jk,
+ * each sum over j ascending, a row's columns in blocks of 4 (then 2, 1). The j with Dr_ij = Dv_ij = 0
+ * are skipped (a train's D_r, D_v are block diagonal): their terms are +-0.0, which leave a sum
+ * from +0.0 unchanged. */
+static void jacobian(Py_ssize_t N, const double *Dr, const double *Dv, const double *S, const double *Sp, double *jac)
+{
+    for (Py_ssize_t i = 0; i < N; i++) {
+        Py_ssize_t k = 0;
+        for (; k + 4 <= N; k += 4) jacobian_block(4, N, i, k, Dr, Dv, S, Sp, jac);
+        if (k + 2 <= N) {
+            jacobian_block(2, N, i, k, Dr, Dv, S, Sp, jac);
+            k += 2;
+        }
+        if (k < N) jacobian_block(1, N, i, k, Dr, Dv, S, Sp, jac);
+    }
+}
+
 /* np.minimum / np.maximum of two doubles (a NaN wins). */
 static double min_nan(double a, double b) { return (a != a || b != b) ? NAN : (a < b ? a : b); }
 static double max_nan(double a, double b) { return (a != a || b != b) ? NAN : (a > b ? a : b); }
@@ -826,18 +859,7 @@ static void strong_core(const Ems *e, Py_ssize_t cars, const double *y0, double 
                 }
                 *have_sens = info->fresh = 1;
             }
-            /* J = (I - D_r S) - D_v S' (restrict: the scratch rows alias nothing, so the k loops vectorise) */
-            for (Py_ssize_t i = 0; i < N; i++) {
-                double *restrict row = jac + i * N, *restrict t0 = sdf, *restrict t1 = sdf + N;
-                const double *restrict s0 = S, *restrict s1 = Sp;
-                for (Py_ssize_t k = 0; k < N; k++) { t0[k] = 0.0; t1[k] = 0.0; }
-                for (Py_ssize_t j = 0; j < N; j++) {
-                    const double a = Dr[i * N + j], b = Dv[i * N + j];
-                    if (a == 0.0 && b == 0.0) continue;
-                    for (Py_ssize_t k = 0; k < N; k++) { t0[k] += a * s0[j * N + k]; t1[k] += b * s1[j * N + k]; }
-                }
-                for (Py_ssize_t k = 0; k < N; k++) row[k] = ((i == k ? 1.0 : 0.0) - t0[k]) - t1[k];
-            }
+            jacobian(N, Dr, Dv, S, Sp, jac);
             lu_factor(N, jac, piv);
             have_jac = 1;
         }
