@@ -44,6 +44,9 @@ def test_strong_lockstep_ems_cosim_at_1ms_equals_the_monolithic_run(tmp_path, ho
     assert out.returncode == 0, out.stderr
     assert s["controller"] == "ems" and s["coupling"] == "strong" and s["status_ok"] and s["rejected"] == 0
     assert s["plan_steps"] == (s["steps"] - 1 if horizon > 1 else 0), s
+    # one prediction a request with one exchange a step; a forecasting vehicle unsubscribes it (at
+    # most a few go out while the guideway learns that)
+    assert s["predictions"] < s["plans"] // 2 if horizon > 1 else s["predictions"] >= s["steps"] - 2, s
     assert limits.min < s["min_gap_m"] <= s["max_gap_m"] < limits.max
     run = run_coupled(load_config(None, ["load.length=1.2"]), vparams)
     mono = run.summary

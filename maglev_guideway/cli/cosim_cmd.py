@@ -303,8 +303,9 @@ def _summary(gw: dict[str, Any], veh: dict[str, Any], span: float, wall: float, 
         "real_time_factor": gw.get("real_time_factor"), "rejected": gw.get("rejected"),
         "stale_dropped": gw.get("stale_dropped"), "vehicle_exit": vehicle_rc, "guideway_exit": guideway_rc,
         "error": gw.get("error") or veh.get("error"), "coupling": veh.get("coupling"),
-        # lockstep.horizon: the steps taken from load plans (several a message), and how many plans
-        "plan_steps": gw.get("plan_steps"), "plans": gw.get("plans"),
+        # lockstep.horizon: the steps taken from load plans (several a message), and how many plans;
+        # the rail predictions published (a forecasting vehicle does not read them: it unsubscribes)
+        "plan_steps": gw.get("plan_steps"), "plans": gw.get("plans"), "predictions": gw.get("predictions"),
     }
     for name, peak in sorted(gw.get("probe_peaks", {}).items()):
         key = name.replace("@", "_at_")

@@ -45,6 +45,7 @@ class GuidewayDiagnostics:
             "rejected_by_reason": {r: c[f"rejected.{r}"] for r in REJECT_REASONS if c[f"rejected.{r}"]},
             "stale_dropped": c["stale_dropped"], "accepted": c["accepted"], "held_steps": c["held_steps"],
             "strong_steps": c["strong_steps"], "plans": c["plans"], "plan_steps": c["plan_steps"],
+            "predictions": c["predictions"],
             "resent_requests": c["resent_requests"], "overruns": c["overruns"],
             "skipped_steps": c["skipped_steps"], "load_timeouts": c["load_timeouts"], "resets": c["resets"],
         }

@@ -654,6 +654,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                 s.prediction_bytes = s.prediction_encoder.encode(stamp_ns, s.current.names, part)
                 s.prediction_pub.publish(s.prediction_bytes)
                 s.predicted_ns = stamp_ns
+                self.counters["predictions"] += 1
         if self.recorder is not None:
             data = (self.slots[0].prediction_bytes if not self._multi else self._union_prediction_encoder.encode(
                 stamp_ns, join(sets, self._prefixes).names, prediction))

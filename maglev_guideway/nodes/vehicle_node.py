@@ -296,6 +296,13 @@ class VehicleNode(Node):
         would have), as the offline run counts its steps."""
         return self._passed_ns if self._passed_ns is not None else min(stamp_ns, seconds_to_ns(self.model.end_time))
 
+    def _note_passed(self, stamp_ns: int) -> None:
+        """Once the reference has passed end_position at ``stamp_ns``: when it passed, kept and said."""
+        if self._passed_ns is None and self.model.finished(stamp_ns / 1e9):
+            self._passed_ns = self._passed_at(stamp_ns)
+            self.get_logger().info(f"passed end_position {self.vparams.end_position:g} m at "
+                                   f"{self._passed_ns / 1e9:.6f} s")
+
     def _run_over(self, stamp_ns: int) -> bool:
         """End of the run at ``stamp_ns`` (sim ns) (:meth:`_over_at`). Sets :attr:`done` and says why."""
         why = self._over_at(stamp_ns)
@@ -307,10 +314,7 @@ class VehicleNode(Node):
             self.done = True
             self.get_logger().info(f"run over at {stamp_ns / 1e9:.6f} s: duration {self.vparams.duration:g} s")
             return True
-        if self._passed_ns is None and self.model.finished(stamp_ns / 1e9):
-            self._passed_ns = self._passed_at(stamp_ns)
-            self.get_logger().info(f"passed end_position {self.vparams.end_position:g} m at "
-                                   f"{self._passed_ns / 1e9:.6f} s")
+        self._note_passed(stamp_ns)
         if why == "end":
             self.done = True
             return True
@@ -506,9 +510,12 @@ class VehicleNode(Node):
                 forces[:steps] = solved
                 self.counters["steps"] += steps
                 self.counters["strong_steps"] += steps
-                for h in range(2, min(steps + 1, forecast.horizon) + 1):     # what the steps' checks say and do
-                    if self._run_over(t_ns + (h - 1) * dt_ns):
-                        break
+                # what the checks at the start of the steps h >= 2 did: none was over (``last``),
+                # and after the last one the run is over, unless a gap violation stopped the plan
+                for h in range(2, steps + 1):
+                    self._note_passed(t_ns + (h - 1) * dt_ns)
+                if steps < forecast.horizon and self.model.violation is None:
+                    self._run_over(t_ns + steps * dt_ns)
             else:
                 solve = forecast.steps()
                 for h in range(1, last + 1):
