@@ -76,21 +76,6 @@ static int get_sized(PyObject *obj, Py_buffer *view, Py_ssize_t count, int writa
     return 0;
 }
 
-/* Python's min(a) / max(a) of a list (the first extreme, comparisons as Python makes them) and its index. */
-static Py_ssize_t first_min(const double *a, Py_ssize_t n)
-{
-    Py_ssize_t j = 0;
-    for (Py_ssize_t i = 1; i < n; i++) if (a[i] < a[j]) j = i;
-    return j;
-}
-
-static Py_ssize_t first_max(const double *a, Py_ssize_t n)
-{
-    Py_ssize_t j = 0;
-    for (Py_ssize_t i = 1; i < n; i++) if (a[i] > a[j]) j = i;
-    return j;
-}
-
 /* What the step loop reads and writes (coupled_run's buffers, unpacked). */
 typedef struct {
     const Plan *p;
@@ -144,12 +129,12 @@ static void step_loop(Loop *L)
     double *work = L->work, *features = L->features;
     const double *update_t = L->update_t, *load_rows = L->load_rows;
     const double dt = pp->dt;
-    int have_last = L->have_last, have_sens = L->have_sens, code = RUN_DONE;
-    Py_ssize_t k = k0, iterations = 0, last_iterations = 0;
-    long long violation_step = -1, violation_magnet = 0;
-    int violation_kind = 0;
-    double violation_gap = 0.0, violation_time = 0.0, last_update = 0.0;
-    const int has_limits = !(limits[0] != limits[0]);
+    StrongRun sr = {
+        .y = y, .last = last, .sens = sens, .run_min = run_min, .run_max = run_max, .time = times, .limits = limits,
+        .have_last = L->have_last, .have_sens = L->have_sens, .violation_step = -1,
+    };
+    int code = RUN_DONE;
+    Py_ssize_t k = k0;
     /* The footprints at x_k0: their polynomials and s(t_k0) = U_k0 F_k0. Each step leaves those of
      * x_{k+1} (t_next, s(t_{k+1})) to the next, which would compute the same doubles from x_{k+1}. */
     footprint_polynomials(pp, n, x, width, edges, t_now);
@@ -175,35 +160,12 @@ static void step_loop(Loop *L)
             const double *u = irr + (k + 1) * 2 * n;
             for (Py_ssize_t j = 0; j < 2 * n; j++) pred[n + j] = pred[n + j] + u[j];
         }
-        /* 3. the vehicle's strong step */
-        for (Py_ssize_t j = 0; j < n; j++) f[j] = have_last ? 2.0 * force[j] - last[j] : force[j];
-        memcpy(y0, y, (size_t)size * sizeof(double));
-        StrongInfo info;
-        strong_core(ep, 1, y0, dt, rk, rk + n, force, pred + n, pred + 2 * n, pred + 3 * n, pred + 3 * n + nn,
-                    substeps, f, sens, &have_sens, tol, max_it, single_update, y1, r1, v1, gmin, gmax, flags,
-                    core, piv, &info);
-        last_update = info.update;
-        if (!info.converged) { code = RUN_NOT_CONVERGED; break; }
-        iterations += info.iterations;
-        last_iterations = info.iterations;
-        if (!(info.iterations <= 3 || info.fresh)) have_sens = 0;
-        memcpy(last, force, (size_t)n * sizeof(double));
-        have_last = 1;
-        memcpy(y, y1, (size_t)size * sizeof(double));
-        times[0] += dt;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            run_min[j] = run_min[j] < gmin[j] ? run_min[j] : gmin[j];   /* a if a < b else b */
-            run_max[j] = run_max[j] > gmax[j] ? run_max[j] : gmax[j];
-        }
-        if (violation_step < 0 && has_limits) {
-            const Py_ssize_t jl = first_min(gmin, n), jh = first_max(gmax, n);
-            if (gmin[jl] <= limits[0]) {
-                violation_step = k + 1; violation_magnet = jl; violation_kind = 0;
-                violation_gap = gmin[jl]; violation_time = times[0];
-            } else if (gmax[jh] >= limits[1]) {
-                violation_step = k + 1; violation_magnet = jh; violation_kind = 1;
-                violation_gap = gmax[jh]; violation_time = times[0];
-            }
+        /* 3. the vehicle's strong step, its bookkeeping (VehicleModel._stepped, _check_gaps) */
+        if (!strong_run_step(ep, 1, &sr, dt, rk, rk + n, force, pred + n, pred + 2 * n, pred + 3 * n,
+                             pred + 3 * n + nn, substeps, tol, max_it, single_update, k + 1, f, y0, y1, r1, v1, gmin,
+                             gmax, flags, core, piv)) {
+            code = RUN_NOT_CONVERGED;
+            break;
         }
         /* 4. the guideway's strong step: features of F_k at x_k and F_{k+1} at x_{k+1}, the update */
         memcpy(features, sk, (size_t)nf * sizeof(double));
@@ -229,24 +191,24 @@ static void step_loop(Loop *L)
         memcpy(rails + row * n, r1, (size_t)n * sizeof(double));
         memcpy(rail_end, r1, (size_t)n * sizeof(double));
         memcpy(rail_end + n, v1, (size_t)n * sizeof(double));
-        if (violation_step >= 0 && stop_on_violation) {
+        if (sr.violation_step >= 0 && stop_on_violation) {
             k++;
             code = RUN_VIOLATION;
             break;
         }
     }
-    L->have_last = have_last;
-    L->have_sens = have_sens;
+    L->have_last = sr.have_last;
+    L->have_sens = sr.have_sens;
     L->code = code;
     L->k = k;
-    L->iterations = iterations;
-    L->last_iterations = last_iterations;
-    L->violation_step = violation_step;
-    L->violation_magnet = violation_magnet;
-    L->violation_kind = violation_kind;
-    L->violation_gap = violation_gap;
-    L->violation_time = violation_time;
-    L->last_update = last_update;
+    L->iterations = sr.iterations;
+    L->last_iterations = sr.last_iterations;
+    L->violation_step = sr.violation_step;
+    L->violation_magnet = (long long)sr.violation_magnet;
+    L->violation_kind = sr.violation_kind;
+    L->violation_gap = sr.violation_gap;
+    L->violation_time = sr.violation_time;
+    L->last_update = sr.last_update;
 }
 
 #define N_BUFFERS 22

@@ -1044,6 +1044,84 @@ static PyObject *train_strong_solve(PyObject *self, PyObject *args)
     return strong_call(args, 1);
 }
 
+/* What a compiled loop of strong steps carries on the vehicle's side from step to step
+ * (EmsController.strong_step; VehicleModel._stepped and _check_gaps): the monolithic run's loop
+ * (maglev_guideway/studies/_coupled_kernels.c) and a lockstep load plan (plan_solve). */
+typedef struct {
+    double *y, *last, *sens;          /* y_k; F_{k-1} (with have_last); the sensitivities (with have_sens) */
+    double *run_min, *run_max;        /* m, the running gap extremes per magnet */
+    double *time;                     /* s, (1): the model time */
+    const double *limits;             /* m, (min, max) gap limits to check; NaN: none */
+    int have_last, have_sens;
+    Py_ssize_t iterations, last_iterations;   /* residual evaluations: their sum, the last step's */
+    double last_update;               /* N, the last Newton update (that of a step that did not converge too) */
+    long long violation_step;         /* the step of the first violation, -1: none */
+    Py_ssize_t violation_magnet;
+    int violation_kind;               /* 0 contact, 1 over max */
+    double violation_gap, violation_time;
+} StrongRun;
+
+/* Python's min(a) / max(a) of a list (the first extreme, comparisons as Python makes them) and its index. */
+static Py_ssize_t first_min(const double *a, Py_ssize_t n)
+{
+    Py_ssize_t j = 0;
+    for (Py_ssize_t i = 1; i < n; i++) if (a[i] < a[j]) j = i;
+    return j;
+}
+
+static Py_ssize_t first_max(const double *a, Py_ssize_t n)
+{
+    Py_ssize_t j = 0;
+    for (Py_ssize_t i = 1; i < n; i++) if (a[i] > a[j]) j = i;
+    return j;
+}
+
+/* One strong step t_k -> t_{k+1} of such a loop, as EmsController.strong_step and
+ * VehicleModel.strong_step take it: the guess 2 F_k - F_{k-1} (F_k after a reset) into f, strong_core
+ * (the rail r0, v0 at t_k, fk = F_k and the RailPrediction defl, rate, S, Sp), the sensitivities kept
+ * while it converges in <= 3 evaluations or were fresh, F_{k-1} = F_k, y_{k+1}, the model time += dt,
+ * the running gap extremes (a if a < b else b) and the first violation (the first extreme magnet),
+ * recorded as `step`. f, yk (scratch copy of y_k), y1, r1, v1, gmin, gmax, flags, core, piv: strong_core's.
+ * Returns 0 if it did not converge (then only last_update is kept). */
+static int strong_run_step(const Ems *e, Py_ssize_t cars, StrongRun *s, double dt, const double *r0,
+                           const double *v0, const double *fk, const double *defl, const double *rate,
+                           const double *S, const double *Sp, Py_ssize_t substeps, double tol, Py_ssize_t max_it,
+                           int single_update, long long step, double *f, double *yk, double *y1, double *r1,
+                           double *v1, double *gmin, double *gmax, unsigned char *flags, double *core,
+                           Py_ssize_t *piv)
+{
+    const Py_ssize_t N = cars * e->n, size = 4 * N + 4 * cars;
+    for (Py_ssize_t a = 0; a < N; a++) f[a] = s->have_last ? 2.0 * fk[a] - s->last[a] : fk[a];
+    memcpy(yk, s->y, (size_t)size * sizeof(double));
+    StrongInfo info;
+    strong_core(e, cars, yk, dt, r0, v0, fk, defl, rate, S, Sp, substeps, f, s->sens, &s->have_sens, tol, max_it,
+                single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
+    s->last_update = info.update;
+    if (!info.converged) return 0;
+    s->iterations += info.iterations;
+    s->last_iterations = info.iterations;
+    if (!(info.iterations <= 3 || info.fresh)) s->have_sens = 0;
+    memcpy(s->last, fk, (size_t)N * sizeof(double));
+    s->have_last = 1;
+    memcpy(s->y, y1, (size_t)size * sizeof(double));
+    s->time[0] += dt;
+    for (Py_ssize_t a = 0; a < N; a++) {
+        s->run_min[a] = s->run_min[a] < gmin[a] ? s->run_min[a] : gmin[a];
+        s->run_max[a] = s->run_max[a] > gmax[a] ? s->run_max[a] : gmax[a];
+    }
+    if (s->violation_step < 0 && !(s->limits[0] != s->limits[0])) {
+        const Py_ssize_t jl = first_min(gmin, N), jh = first_max(gmax, N);
+        if (gmin[jl] <= s->limits[0]) {
+            s->violation_step = step; s->violation_magnet = jl; s->violation_kind = 0;
+            s->violation_gap = gmin[jl]; s->violation_time = s->time[0];
+        } else if (gmax[jh] >= s->limits[1]) {
+            s->violation_step = step; s->violation_magnet = jh; s->violation_kind = 1;
+            s->violation_gap = gmax[jh]; s->violation_time = s->time[0];
+        }
+    }
+    return 1;
+}
+
 /* plan_solve(params, cars, y, dt, rail, rate, blocks, force, horizon, steps, substeps, tol, max_iterations,
  *            single_update, last_force, sens, flags_in, limits, gap_min_run, gap_max_run, time, forces,
  *            rail_end)
@@ -1142,14 +1220,15 @@ static PyObject *plan_solve(PyObject *self, PyObject *args)
         double *R = w, *V = R + rows, *y1 = V + rows, *yk = y1 + size, *d = yk + size, *held = d + N;
         double *f = held + N, *defl = f + N, *rate = defl + N, *r1 = rate + N, *v1 = r1 + N, *gmin = v1 + N;
         double *gmax = gmin + N, *core = gmax + N;
-        double *y = b[0].buf, *last = b[5].buf, *sens = b[6].buf, *run_min = b[8].buf, *run_max = b[9].buf;
-        double *time = b[10].buf, *forces = b[11].buf, *rail_end = b[12].buf;
-        const double *blocks = b[3].buf, *fm = b[4].buf, *limits = b[7].buf;
-        const int has_limits = !(limits[0] != limits[0]);
-        int have_last = flags_in & 1, have_sens = (flags_in >> 1) & 1, code = 0, violation_kind = 0;
-        Py_ssize_t h = 1, done_steps = 0, iterations = 0, last_iterations = 0, violation_magnet = 0;
-        long long violation_step = -1;
-        double last_update = 0.0, violation_gap = 0.0, violation_time = 0.0;
+        double *forces = b[11].buf, *rail_end = b[12].buf;
+        const double *blocks = b[3].buf, *fm = b[4].buf;
+        StrongRun sr = {
+            .y = b[0].buf, .last = b[5].buf, .sens = b[6].buf, .run_min = b[8].buf, .run_max = b[9].buf,
+            .time = b[10].buf, .limits = b[7].buf, .have_last = flags_in & 1, .have_sens = (flags_in >> 1) & 1,
+            .violation_step = -1,
+        };
+        int code = 0;
+        Py_ssize_t h = 1, done_steps = 0;
         memcpy(R, b[1].buf, (size_t)rows * sizeof(double));
         memcpy(V, b[2].buf, (size_t)rows * sizeof(double));
         memcpy(held, fm, (size_t)N * sizeof(double));
@@ -1163,37 +1242,10 @@ static PyObject *plan_solve(PyObject *self, PyObject *args)
             for (Py_ssize_t a = 0; a < N; a++) d[a] = held[a] - fm[a];
             affine(N, R + h * N, S, d, defl);
             affine(N, V + h * N, Sp, d, rate);
-            for (Py_ssize_t a = 0; a < N; a++) f[a] = have_last ? 2.0 * held[a] - last[a] : held[a];
-            memcpy(yk, y, (size_t)size * sizeof(double));
-            StrongInfo info;
-            strong_core(&e, cars, yk, dt, r0, v0, held, defl, rate, S, Sp, substeps, f, sens, &have_sens, tol, max_it,
-                        single_update, y1, r1, v1, gmin, gmax, flags, core, piv, &info);
-            last_update = info.update;
-            if (!info.converged) { code = 2; break; }
-            iterations += info.iterations;
-            last_iterations = info.iterations;
-            if (!(info.iterations <= 3 || info.fresh)) have_sens = 0;
-            memcpy(last, held, (size_t)N * sizeof(double));
-            have_last = 1;
-            memcpy(y, y1, (size_t)size * sizeof(double));
-            time[0] += dt;
-            for (Py_ssize_t a = 0; a < N; a++) {
-                run_min[a] = run_min[a] < gmin[a] ? run_min[a] : gmin[a];   /* a if a < b else b */
-                run_max[a] = run_max[a] > gmax[a] ? run_max[a] : gmax[a];
-            }
-            if (violation_step < 0 && has_limits) {      /* VehicleModel._check_gaps: the first extreme */
-                Py_ssize_t jl = 0, jh = 0;
-                for (Py_ssize_t a = 1; a < N; a++) {
-                    if (gmin[a] < gmin[jl]) jl = a;
-                    if (gmax[a] > gmax[jh]) jh = a;
-                }
-                if (gmin[jl] <= limits[0]) {
-                    violation_step = h; violation_magnet = jl; violation_kind = 0;
-                    violation_gap = gmin[jl]; violation_time = time[0];
-                } else if (gmax[jh] >= limits[1]) {
-                    violation_step = h; violation_magnet = jh; violation_kind = 1;
-                    violation_gap = gmax[jh]; violation_time = time[0];
-                }
+            if (!strong_run_step(&e, cars, &sr, dt, r0, v0, held, defl, rate, S, Sp, substeps, tol, max_it,
+                                 single_update, h, f, yk, y1, r1, v1, gmin, gmax, flags, core, piv)) {
+                code = 2;
+                break;
             }
             memcpy(forces + (h - 1) * N, f, (size_t)N * sizeof(double));
             memcpy(rail_end, r1, (size_t)N * sizeof(double));
@@ -1215,19 +1267,19 @@ static PyObject *plan_solve(PyObject *self, PyObject *args)
                 }
             }
             memcpy(held, f, (size_t)N * sizeof(double));
-            if (violation_step >= 0) {
+            if (sr.violation_step >= 0) {
                 if (h < steps) code = 1;
                 break;
             }
         }
         Py_END_ALLOW_THREADS
         PyObject *mask = mask_of(flags, N);
-        PyObject *viol = violation_step < 0 ? (Py_INCREF(Py_None), Py_None)
-                         : Py_BuildValue("(Lnidd)", violation_step, violation_magnet, violation_kind, violation_gap,
-                                         violation_time);
+        PyObject *viol = sr.violation_step < 0 ? (Py_INCREF(Py_None), Py_None)
+                         : Py_BuildValue("(Lnidd)", sr.violation_step, sr.violation_magnet, sr.violation_kind,
+                                         sr.violation_gap, sr.violation_time);
         if (mask && viol) {
-            result = Py_BuildValue("(ninndOiO)", done_steps, code, iterations, last_iterations, last_update, mask,
-                                   have_last | (have_sens << 1), viol);
+            result = Py_BuildValue("(ninndOiO)", done_steps, code, sr.iterations, sr.last_iterations, sr.last_update,
+                                   mask, sr.have_last | (sr.have_sens << 1), viol);
         }
         Py_XDECREF(mask);
         Py_XDECREF(viol);
