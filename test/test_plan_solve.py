@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maglev_guideway.config import nest, read_parameter_file
 from maglev_guideway.model import load_config
 from maglev_guideway.model.line_forecast import rail_forecaster
 from maglev_guideway.studies.coupled import CoupledRun
-from maglev_guideway.vehicle import VehicleModel, VehicleParams, ems_kernels, params_from_dict
+from maglev_guideway.vehicle import VehicleModel, VehicleParams, ems_kernels
+
+from vehicleutil import vehicle_params
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 TOL = 1e-11
@@ -30,14 +31,7 @@ pytestmark = pytest.mark.skipif(getattr(ems_kernels.compiled, "plan_solve", None
 
 
 def _params(name: str, **values: object) -> VehicleParams:
-    tree = nest(read_parameter_file(CONFIG / name, "vehicle_node"))
-    for key, value in values.items():
-        node = tree
-        parts = key.split("__")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return params_from_dict(tree)
+    return vehicle_params(CONFIG / name, **values)
 
 
 def _python_plan(model: VehicleModel, forecast, steps: int) -> np.ndarray:

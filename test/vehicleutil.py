@@ -16,7 +16,12 @@ EMS_CONFIG = Path(__file__).resolve().parents[1] / "config" / "vehicle_ems.yaml"
 def ems_params(**dotted: Any) -> VehicleParams:
     """The shipped EMS car (read as the node reads its file) with overrides given as
     ``ems__controller__ki=0.0`` (``__`` for the dots of the key)."""
-    tree = nest(read_parameter_file(EMS_CONFIG, "vehicle_node"))
+    return vehicle_params(EMS_CONFIG, **dotted)
+
+
+def vehicle_params(config: Path, **dotted: Any) -> VehicleParams:
+    """A vehicle file (read as the node reads it) with overrides as :func:`ems_params` takes them."""
+    tree = nest(read_parameter_file(config, "vehicle_node"))
     for key, value in dotted.items():
         node = tree
         parts = key.split("__")
