@@ -132,3 +132,35 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1, "stamp_ahead": 1}, s["rejected_by_reason"]
     assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1, s
+
+
+def test_a_realtime_plan_after_a_load_timeout_is_stale_not_rejected(ros, tmp_path) -> None:
+    """Once the guideway has dropped the vehicle's magnets (no loads for ``realtime.load_timeout_s``,
+    as when a loaded machine stalls the controller), a load plan cannot be applied: it carries no
+    positions. It is counted ``stale_dropped``, not rejected (it is no bad message), and the
+    vehicle's next ``magnet_loads`` bring the magnets back."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    summary = tmp_path / "gw.json"
+    diags = ros.collect(DiagnosticArray, topics.DIAGNOSTICS.name, sub_qos(topics.DIAGNOSTICS))
+    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", "diagnostics.period:=0.1",
+                                           "-p", f"summary_path:={summary}"])
+    rails, _, loads, plans = _controller(ros)
+    newest = wait_until(lambda: stamp_to_ns(rails[-1].header.stamp) if rails else None, 30.0, "a rail message")
+    loads.publish(_msg(newest + 20 * DT_NS, ["m"], [6.0], [SPEED], [1.0e5]))
+    wait_until(lambda: any(list(m.name) == ["m"] for m in list(rails)), 30.0, "the magnet known")
+    known = max(stamp_to_ns(m.header.stamp) for m in list(rails) if list(m.name) == ["m"])
+    wait_until(lambda: any(not m.name and stamp_to_ns(m.header.stamp) > known for m in list(rails)), 30.0,
+               "the magnet dropped after realtime.load_timeout_s")
+    now = stamp_to_ns(rails[-1].header.stamp)
+    plans.publish(_msg(now, ["m"], [], [], [1.1e5, 1.2e5]))
+
+    def guideway_values() -> list[dict[str, str]]:
+        return [{kv.key: kv.value for kv in s.values} for msg in list(diags) for s in msg.status
+                if s.name.startswith("guideway_node")]
+
+    wait_until(lambda: any(v.get("stale_dropped") == "1" for v in guideway_values()), 30.0,
+               "the plan counted stale_dropped")
+    assert procs.stop(guideway) == 0, ros.log_of(guideway)
+    s = json.loads(summary.read_text())
+    assert s["rejected"] == 0 and s["stale_dropped"] == 1 and s["plans"] == 0 and s["load_timeouts"] >= 1, s

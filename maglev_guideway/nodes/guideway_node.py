@@ -440,10 +440,16 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         against the magnets the guideway steps, up to ``realtime.forecast_horizon`` rows; its last
         row may not be stamped ahead of the clock (``stamp_ahead``). The rows may fill in stamps
         before the newest loads (the two topics are not ordered with each other). Recorded as
-        one ``magnet_loads`` per row (the magnets moved to its stamp), as a lockstep plan is."""
+        one ``magnet_loads`` per row (the magnets moved to its stamp), as a lockstep plan is.
+        While the guideway knows no magnets of the vehicle (its loads were dropped after
+        ``realtime.load_timeout_s``) a plan is counted ``stale_dropped``: it has no positions to
+        learn them from, and the vehicle's next ``magnet_loads`` bring them back."""
         stamp_ns, plan = msg.stamp_ns, topics.LOAD_PLAN.name
         with self._lock:
             names = slot.current.names or (slot.held[0].names if slot.held is not None else ())
+            if not names:
+                self.counters["stale_dropped"] += 1
+                return
             forces, reason, text = validate_plan(msg.name, msg.effort, names, self.forecast_horizon, self.limits)
             if forces is None:
                 self._reject(reason, text, stamp_ns, plan)
