@@ -71,8 +71,7 @@ class VehicleSlot:
     prediction_bytes: bytes = b""
     forecast_ns: int = -1                #: lockstep.horizon > 1: stamp of the rail forecast published for t_k
     forecast_bytes: bytes = b""
-    forecast_horizon: int = 0            #: its horizon H (steps)
-    forecast: Any = None                 #: that forecast (RailForecast): its first step is t_k's prediction
+    forecast: Any = None                 #: that forecast (RailForecast, its horizon H): its first step is t_k's prediction
     plan: FloatArray | None = None       #: lockstep: an accepted load plan (rows: F_{k+1..k+h}, N), not yet stepped
     state_bytes: bytes = b""             #: its current request (CDR), re-sent while waiting
     last_loads_wall: float = 0.0         #: s, steady clock of its last accepted loads
@@ -100,8 +99,7 @@ class VehicleSlot:
         """Back to the start of a run (the guideway's ``~/reset``)."""
         self.current, self.held, self.answer, self.left = NO_MAGNETS, None, None, False
         self.predicted_ns, self.prediction_bytes = -1, b""
-        self.forecast_ns, self.forecast_bytes, self.forecast_horizon, self.plan = -1, b"", 0, None
-        self.forecast = None
+        self.forecast_ns, self.forecast_bytes, self.forecast, self.plan = -1, b"", None, None
         self.gate.reset()
 
 

@@ -419,7 +419,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                              f"of the pending request, stamped {now_ns / 1e9:.6f} s"
                              + ("" if slot.forecast_ns == now_ns else " (none was published for it)"), stamp_ns, plan)
                 return
-            forces, reason, text = validate_plan(msg.name, msg.effort, slot.current.names, slot.forecast_horizon,
+            forces, reason, text = validate_plan(msg.name, msg.effort, slot.current.names, slot.forecast.horizon,
                                                  self.limits)
             if forces is None:
                 self._reject(reason, text, stamp_ns, plan)
@@ -582,7 +582,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         one-step prediction goes out beside it to a subscriber of its own: a controller that
         answers one step at a time keeps working whoever else listens to the forecast.)"""
         slot = self.slots[0]
-        slot.forecast_ns, slot.forecast_bytes, slot.forecast_horizon, slot.forecast = -1, b"", 0, None
+        slot.forecast_ns, slot.forecast_bytes, slot.forecast = -1, b"", None
         if (self._forecaster is None or self.mode != "lockstep" or not slot.current.names
                 or slot.forecast_pub.get_subscription_count() == 0):
             return False
@@ -591,7 +591,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
                                              horizon)
         slot.forecast_bytes = slot.forecast_encoder.encode_vector(stamp_ns, slot.current.names, forecast.to_vector())
         slot.forecast_pub.publish(slot.forecast_bytes)
-        slot.forecast_ns, slot.forecast_horizon, slot.forecast = stamp_ns, horizon, forecast
+        slot.forecast_ns, slot.forecast = stamp_ns, forecast
         return True
 
     def _prepare_next_forecast(self) -> None:
@@ -603,9 +603,10 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         if self._forecaster is None or slot.forecast_ns < 0 or slot.forecast_ns != self._state_stamp_ns:
             return
         x = slot.current.position
-        for _ in range(slot.forecast_horizon):      # as the plan's steps advance them (MagnetSet.advanced)
+        horizon = slot.forecast.horizon
+        for _ in range(horizon):      # as the plan's steps advance them (MagnetSet.advanced)
             x = x + slot.current.velocity * self.dt
-        self._forecaster.prepare_track(x, slot.current.velocity, slot.forecast_horizon)
+        self._forecaster.prepare_track(x, slot.current.velocity, horizon)
 
     def _publish_request(self) -> None:
         """Publish the rail forecast (``lockstep.horizon`` > 1, someone subscribed) and the rail

@@ -510,12 +510,6 @@ class VehicleNode(Node):
                 forces[:steps] = solved
                 self.counters["steps"] += steps
                 self.counters["strong_steps"] += steps
-                # what the checks at the start of the steps h >= 2 did: none was over (``last``),
-                # and after the last one the run is over, unless a gap violation stopped the plan
-                for h in range(2, steps + 1):
-                    self._note_passed(t_ns + (h - 1) * dt_ns)
-                if steps < forecast.horizon and self.model.violation is None:
-                    self._run_over(t_ns + steps * dt_ns)
             else:
                 solve = forecast.steps()
                 for h in range(1, last + 1):
@@ -527,6 +521,12 @@ class VehicleNode(Node):
                     self.counters["steps"] += 1
                     self.counters["strong_steps"] += 1
                     self._publish_vehicle_state(t_ns + h * dt_ns, wanted)
+            # the end-of-run checks of the steps h >= 2 (none was over: ``last``), then the run is
+            # over after the last one, unless a gap violation stopped the plan
+            for h in range(2, steps + 1):
+                self._note_passed(t_ns + (h - 1) * dt_ns)
+            if steps < forecast.horizon and self.model.violation is None:
+                self._run_over(t_ns + steps * dt_ns)
         except (WireError, ValueError) as exc:
             return self._fail(f"{topics.RAIL_FORECAST.name} at {t:.6f} s: {exc}")
         except RuntimeError as exc:          # a strong step did not converge

@@ -593,10 +593,12 @@ done:
 }
 
 
-static int get_out(PyObject *obj, Py_buffer *view, Py_ssize_t count, const char *name)
+/* A C-contiguous float64 buffer of `count` doubles, writable if asked (ValueError naming it otherwise). */
+static int get_view(PyObject *obj, Py_buffer *view, Py_ssize_t count, int writable, const char *name)
 {
-    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0) {
-        PyErr_Format(PyExc_ValueError, "%s: expected a writable C-contiguous float64 array", name);
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) != 0) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a %sC-contiguous float64 array", name,
+                     writable ? "writable " : "");
         return -1;
     }
     const char *fmt = view->format ? view->format : "B";
@@ -607,6 +609,11 @@ static int get_out(PyObject *obj, Py_buffer *view, Py_ssize_t count, const char 
         return -1;
     }
     return 0;
+}
+
+static int get_out(PyObject *obj, Py_buffer *view, Py_ssize_t count, const char *name)
+{
+    return get_view(obj, view, count, 1, name);
 }
 
 /* out = a + M (f - f0) row by row (RailPrediction.rail): out_i = a_i + sum_j M_ij d_j, j ascending. */
@@ -1193,20 +1200,8 @@ static PyObject *plan_solve(PyObject *self, PyObject *args)
             {N, 1, "gap_max_run"}, {1, 1, "time"}, {steps * N, 1, "forces"}, {2 * N, 1, "rail_end"},
         };
         for (int i = 0; i < 13; i++) {
-            const int flags_buf = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (spec[i].writable ? PyBUF_WRITABLE : 0);
-            if (PyObject_GetBuffer(o[i], &b[i], flags_buf) != 0) {
-                PyErr_Format(PyExc_ValueError, "plan_solve: %s: expected a C-contiguous float64 array%s", spec[i].name,
-                             spec[i].writable ? " (writable)" : "");
-                goto done;
-            }
+            if (get_view(o[i], &b[i], spec[i].count, spec[i].writable, spec[i].name) < 0) goto done;
             got[i] = 1;
-            const char *fmt = b[i].format ? b[i].format : "B";
-            if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
-            if (strcmp(fmt, "d") != 0 || b[i].len != spec[i].count * (Py_ssize_t)sizeof(double)) {
-                PyErr_Format(PyExc_ValueError, "plan_solve: %s: expected %zd float64 values", spec[i].name,
-                             spec[i].count);
-                goto done;
-            }
         }
     }
     w = malloc((size_t)(2 * rows + 2 * size + 8 * N + STRONG_SCRATCH(n, cars)) * sizeof(double));
@@ -1254,17 +1249,9 @@ static PyObject *plan_solve(PyObject *self, PyObject *args)
             /* the rows h .. H take F_{m+h} in (ForecastSteps.choose: the product, then the sum) */
             for (Py_ssize_t a = 0; a < N; a++) d[a] = f[a] - fm[a];
             for (Py_ssize_t h2 = h; h2 <= horizon; h2++) {
-                const double *S2 = blocks + ((h2 * (h2 - 1) / 2 + h - 1) * 2) * NN, *Sp2 = S2 + NN;
-                double *rr = R + h2 * N, *vv = V + h2 * N;
-                for (Py_ssize_t a = 0; a < N; a++) {
-                    double acc = 0.0, accv = 0.0;
-                    for (Py_ssize_t c = 0; c < N; c++) {
-                        acc += S2[a * N + c] * d[c];
-                        accv += Sp2[a * N + c] * d[c];
-                    }
-                    rr[a] = rr[a] + acc;
-                    vv[a] = vv[a] + accv;
-                }
+                const double *S2 = blocks + ((h2 * (h2 - 1) / 2 + h - 1) * 2) * NN;
+                affine(N, R + h2 * N, S2, d, R + h2 * N);
+                affine(N, V + h2 * N, S2 + NN, d, V + h2 * N);
             }
             memcpy(held, f, (size_t)N * sizeof(double));
             if (sr.violation_step >= 0) {

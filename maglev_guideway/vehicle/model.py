@@ -504,11 +504,9 @@ class VehicleModel:
             np.ascontiguousarray(forecast.force, dtype=float), big, int(steps), c.substeps, tol, MAX_ITERATIONS,
             c.single_update, c.last_force, c.sensitivities, int(c.has_last_force) | (int(c.has_sensitivities) << 1),
             loop.limits, loop.gap_min, loop.gap_max, loop.time, forces, rail_end)
-        c.has_last_force, c.has_sensitivities = bool(flags & 1), bool(flags & 2)
-        if done:
+        if done:            # (none done: the model is as it was, as after strong_step raising)
+            c.has_last_force, c.has_sensitivities = bool(flags & 1), bool(flags & 2)
             self.resume_strong_loop(loop, done, rail_end[:n], rail_end[n:], saturated, last_iterations, violation)
-        else:       # nothing stepped: the controller's own state is unchanged, as strong_step raising
-            self._ctrl.resume_strong_loop(loop.controller)        # type: ignore[attr-defined]
         if code == _PLAN_NOT_FINITE:
             raise ValueError(f"rail under the magnets at t = {self._t:.6g} s has non-finite values")
         if code == _PLAN_NOT_CONVERGED:
