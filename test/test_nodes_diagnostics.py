@@ -89,6 +89,7 @@ def test_the_level_comes_from_rejections_since_the_last_report_and_reset_clears_
 def test_a_best_effort_publisher_is_not_counted_as_one_that_can_deliver(ros) -> None:
     diags = ros.collect(DiagnosticArray, topics.DIAGNOSTICS.name, sub_qos(topics.DIAGNOSTICS))
     guideway = ros.start("guideway_node", ["-p", "diagnostics.period:=0.1", "-p", "lockstep.timeout_s:=0.2"])
+    wait_until(lambda: diags, 60.0, "the node's first report")   # its start-up is not part of the waits below
     best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
     ros.node.create_publisher(JointState, LOADS, best_effort)     # as `ros2 topic pub --qos-reliability best_effort`
 
