@@ -70,6 +70,8 @@ class LineForecaster:
         self._spans: dict[int, RailForecaster] = {}
         self._dropped_builds = 0
         self._dropped_advances = 0
+        #: the last (x, v, H) and its groups (:meth:`_groups`)
+        self._last_groups: tuple[tuple[bytes, bytes, int], list[tuple[int, Any, np.ndarray]]] | None = None
 
     @property
     def builds(self) -> int:
@@ -92,8 +94,14 @@ class LineForecaster:
 
     def _groups(self, x: np.ndarray, v: np.ndarray, horizon: int) -> list[tuple[int, Any, np.ndarray]]:
         """(span, magnet indices, local centres) of every span a footprint touches from t_m to t_{m+H};
-        the forecasters of the other spans are dropped (the magnets have left them)."""
+        the forecasters of the other spans are dropped (the magnets have left them). The last
+        answer is kept: a lockstep forecast asks for the groups of its prepare_track (the line's
+        own cache holds the strong steps' in between)."""
+        key = (x.tobytes(), v.tobytes(), horizon)
+        if self._last_groups is not None and self._last_groups[0] == key:
+            return self._last_groups[1]
         groups = self._line.groups(x, v, horizon * self._line.dt)
+        self._last_groups = (key, groups)
         touched = {g for g, _, _ in groups}
         for g in [g for g in self._spans if g not in touched]:
             fc = self._spans.pop(g)
