@@ -82,6 +82,27 @@ def test_decoder_with_a_remembered_layout_equals_the_general_decoder():
             decoder.decode(data[:-3]) if (n or any(counts)) else decoder.decode(data[:10])
 
 
+def test_decoder_skips_the_names_it_has_seen_for_arrays_of_other_lengths():
+    """A rail forecast's stream: the same names, a long position vector of changing length, the
+    other arrays empty or not; after the first message the names are not read again, and every
+    message decodes as the general decoder does (a truncated one still fails)."""
+    decoder = JointStateDecoder()
+    encoder = JointStateEncoder("guideway")
+    names = tuple(f"car{k}_m{i:02d}" for k in range(3) for i in range(10))
+    rng = np.random.default_rng(2)
+    for step, (p, v, e) in enumerate([(935, 0, 0), (935, 0, 0), (30, 30, 0), (1, 0, 30), (0, 0, 0), (935, 0, 0)]):
+        arrays = [rng.standard_normal(c) for c in (p, v, e)]
+        data = encoder.encode(1000 * step, names, *arrays)
+        mine, ref = decoder.decode(data), decode_joint_state(data)
+        assert (mine.stamp_ns, mine.frame_id, mine.name) == (ref.stamp_ns, ref.frame_id, ref.name)
+        for expected, a, b in zip(arrays, mine[3:], ref[3:]):
+            assert a.tolist() == b.tolist() == expected.tolist()
+        if step:
+            assert mine.name is decoder._last.name          # the remembered names, not read again
+        with pytest.raises(WireError):
+            decoder.decode(data[:-3]) if any((p, v, e)) else decoder.decode(data[:-4])
+
+
 def test_other_encapsulations_go_through_rclpy():
     """A big-endian CDR JointState (encapsulation 00 00), as another DDS vendor may send it."""
     be = struct.pack

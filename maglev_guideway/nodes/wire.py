@@ -203,13 +203,17 @@ class JointStateDecoder:
 
     A stream of one sender's messages repeats the frame id, the names and the array lengths
     from one step to the next; when the bytes from the frame id to the end of the names equal
-    the last message's and the three arrays have the last length again, only the stamp and one
-    (3, n) view of the three arrays are read.
+    the last message's, the names are not read again, and when the three arrays also have one
+    length n (the number of names) as in the last message, only the stamp and one (3, n) view
+    of the three arrays are read (a load plan, a rail forecast: arrays of other lengths, read
+    one by one after the names).
     """
 
     def __init__(self) -> None:
         self._prefix = b""          # bytes 12 .. end of the names of the last message
         self._last: JointStateData | None = None
+        self._names_end = 0         # where the last message's names ended
+        self._uniform = False       # its three arrays had one length per name
         self._counts = _U32
         self._counts_at = 0
         self._data_at = 0
@@ -224,27 +228,40 @@ class JointStateDecoder:
         last = self._last
         if last is not None and data.startswith(self._prefix, 12) and data[:2] == ENCAPSULATION[:2]:
             n = len(last.name)
-            if len(data) >= self._size and self._counts.unpack_from(data, self._counts_at) == (n, n, n):
+            if (self._uniform and len(data) >= self._size
+                    and self._counts.unpack_from(data, self._counts_at) == (n, n, n)):
                 sec, nanosec = _STAMP.unpack_from(data, 4)
                 block = np.ndarray((3, n), "<f8", data, self._data_at, (8 * n + 8, 8))
                 return JointStateData(sec * NS_PER_S + nanosec, last.frame_id, last.name, block[0], block[1],
                                       block[2])
+            try:                        # the same names: the arrays after them, one by one
+                sec, nanosec = _STAMP.unpack_from(data, 4)
+                position, offset = _read_doubles(data, self._names_end)
+                velocity, offset = _read_doubles(data, offset)
+                effort, offset = _read_doubles(data, offset)
+            except struct.error as exc:
+                raise WireError(f"not a CDR JointState: {exc}") from exc
+            return JointStateData(sec * NS_PER_S + nanosec, last.frame_id, last.name, position, velocity, effort)
         msg, names_end = _decode(data)
         self._remember(data, msg, names_end)
         return msg
 
     def _remember(self, data: bytes, msg: JointStateData, names_end: int) -> None:
         n = len(msg.name)
-        if not names_end or n == 0 or not len(msg.position) == len(msg.velocity) == len(msg.effort) == n:
+        if not names_end:
             self._last = None
+            return
+        self._prefix = bytes(data[12:names_end])
+        self._names_end = names_end
+        self._last = msg
+        self._uniform = n > 0 and len(msg.position) == len(msg.velocity) == len(msg.effort) == n
+        if not self._uniform:
             return
         counts_at, data_at = _arrays_at(names_end)
         # position count, (pad) position data; velocity count, 4 pad, data; effort count, 4 pad, data
         self._counts = struct.Struct(f"<I{data_at - counts_at - 4 + 8 * n}xI{4 + 8 * n}xI")
         self._counts_at, self._data_at = counts_at, data_at
         self._size = data_at + 3 * 8 * n + 2 * 8
-        self._prefix = bytes(data[12:names_end])
-        self._last = msg
 
 
 def _arrays_at(names_end: int) -> tuple[int, int]:
