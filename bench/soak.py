@@ -254,7 +254,7 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print one last line of JSON")
     parser.add_argument("--no-record", action="store_true", help="the guideway records nothing (bisecting RSS)")
     parser.add_argument("--record-writer", choices=("process", "thread"), default=None,
-                        help="the guideway's record.writer (default: the node's default, thread)")
+                        help="the guideway's record.writer (default: the node's default, auto: process in realtime)")
     parser.add_argument("--no-vehicle", action="store_true", help="the guideway alone, at zero load (bisecting RSS)")
     parser.add_argument("--tracemalloc", type=float, default=None, metavar="PERIOD",
                         help="run the guideway under tracemalloc, a snapshot every PERIOD s (see above)")

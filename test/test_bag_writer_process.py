@@ -223,3 +223,16 @@ def test_a_child_terminated_finishes_the_bag_and_the_writer_reports_it(tmp_path:
     w.close()
     assert info(bag).complete and lock_holder(bag) is None
     assert len(load(bag)["/clock"].log_time) == 300         # what the pipe held was kept
+
+
+def test_record_writer_auto_is_a_process_in_realtime_and_a_thread_in_lockstep() -> None:
+    """``record.writer``: ``auto`` (the node's default) resolves by mode; the kinds are themselves;
+    anything else is refused, naming the key and the choices."""
+    from maglev_guideway.bag.writer_process import WRITER_CHOICES, writer_kind
+
+    assert writer_kind("auto", realtime=True) == "process" and writer_kind("auto", realtime=False) == "thread"
+    for kind in ("process", "thread"):
+        assert writer_kind(kind, realtime=True) == writer_kind(kind, realtime=False) == kind
+    assert WRITER_CHOICES == ("auto", "process", "thread")
+    with pytest.raises(ValueError, match=r"record.writer: 'fork' is not one of auto, process, thread"):
+        writer_kind("fork", realtime=True)

@@ -132,6 +132,7 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1, "stamp_ahead": 1}, s["rejected_by_reason"]
     assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1, s
+    assert s["recording_writer"] == "process"     # record.writer auto: a child process in realtime
 
 
 def test_a_realtime_plan_after_a_load_timeout_is_stale_not_rejected(ros, tmp_path) -> None:

@@ -84,4 +84,5 @@ def test_a_disk_that_fills_mid_run_turns_diagnostics_to_error(ros, tmp_path: Pat
     assert procs.stop(guideway) == 1, ros.log_of(guideway)
     s = json.loads(summary.read_text())
     assert s["recording_ok"] is False and "File too large" in s["recording_error"]
+    assert s["recording_writer"] == "thread"      # record.writer auto: a thread of the node in lockstep
     assert s["steps"] == simulate(load_config()).summary["steps"] and s["error"] is None

@@ -73,11 +73,30 @@ from typing import Any, Callable, Mapping
 from .writer import BagWriter, WriterFace, check_writer_arguments, make_topics, to_cdr, warm_up_rclpy
 from .writer_support import BagWriteError, TopicSpec, WriterStatus, mcap_file_name
 
-__all__ = ["BagWriterProcess", "WRITER_KINDS"]
+__all__ = ["BagWriterProcess", "WRITER_CHOICES", "WRITER_KINDS", "writer_kind"]
 
-#: Where a node's bag is written (its ``record.writer`` parameter): ``process`` (a
-#: :class:`BagWriterProcess`) or ``thread`` (a :class:`~.writer.BagWriter` in the node).
+#: Where a node's bag is written: ``process`` (a :class:`BagWriterProcess`) or ``thread`` (a
+#: :class:`~.writer.BagWriter` in the node).
 WRITER_KINDS: tuple[str, ...] = ("process", "thread")
+#: The values of a node's ``record.writer`` parameter: ``auto`` (:func:`writer_kind`) and the kinds.
+WRITER_CHOICES: tuple[str, ...] = ("auto", *WRITER_KINDS)
+
+
+def writer_kind(choice: str, realtime: bool) -> str:
+    """The kind of writer (one of :data:`WRITER_KINDS`) that ``record.writer`` = ``choice`` means
+    for a node in realtime mode (``realtime``) or in lockstep: ``auto`` is ``process`` in realtime
+    (the step loop shares no GIL with the writer: the schedule first) and ``thread`` in lockstep
+    (no deadline, no extra process); the others are themselves. The measurements behind it are in
+    :mod:`maglev_guideway.nodes.recording`.
+
+    Raises:
+        ValueError: ``choice`` is none of :data:`WRITER_CHOICES` (names the key and the choices).
+    """
+    if choice not in WRITER_CHOICES:
+        raise ValueError(f"record.writer: {choice!r} is not one of {', '.join(WRITER_CHOICES)}")
+    if choice == "auto":
+        return "process" if realtime else "thread"
+    return choice
 
 #: a record's header: payload length, log time (ns), topic index (or a control code), flags
 _HEADER = struct.Struct("<IqHB")

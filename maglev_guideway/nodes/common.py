@@ -248,8 +248,8 @@ def freeze_heap() -> None:
 #: s, the interpreter's GIL switch interval in the node processes (CPython's default is 5 ms).
 #: The stepping thread gives the GIL up while it waits in the executor (and in BLAS calls); to
 #: get it back it waits until the holder (the bag writer's thread, when recording with
-#: ``record.writer: thread``, the default; ``process`` is a process of its own) drops it, up to one
-#: switch interval: at the default, five of the realtime schedule's 1 ms steps.
+#: ``record.writer: thread``, lockstep's default; ``process``, realtime's, is a process of its own)
+#: drops it, up to one switch interval: at the default, five of the realtime schedule's 1 ms steps.
 GIL_SWITCH_INTERVAL = 1e-4
 
 

@@ -72,6 +72,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from .. import topics
+from ..bag.writer_process import writer_kind
 from ..jsonsafe import write_json_atomically
 from ..model import ConfigError, GuidewayLine, from_flat, to_flat
 from . import recording
@@ -224,7 +225,7 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self.recorder = recording.open_recorder(
             self, values["record.path"], values["record.topics"],
             overflow="wait" if self.mode == "lockstep" else "drop", parameters=provenance,
-            writer=values["record.writer"])
+            writer=writer_kind(values["record.writer"], realtime=self.mode == "realtime"))
         for entry in (topics.GAPS, topics.BODY_MOTION):    # the vehicle's own outputs, recorded here
             if self.recorder is not None and self.recorder.records(entry.name):
                 self.create_subscription(JointState, entry.name, functools.partial(self._record_vehicle, entry.name),

@@ -8,7 +8,7 @@ post-set callback; the others are read-only.
 from __future__ import annotations
 
 from .. import topics
-from ..bag.writer_process import WRITER_KINDS
+from ..bag.writer_process import WRITER_CHOICES
 from ..config import ParamSpec
 from ..model import MODEL_KEY_SPECS
 
@@ -76,9 +76,10 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "subscribes <ns>/vehicle/magnet_loads and publishes <ns>/guideway/rail_at_magnets (and "
               "rail_prediction) per vehicle, and in lockstep waits for every one of them each step"),
     NodeParam("record.path", "", "", "folder of an MCAP rosbag2 recording of record.topics ('' = off)"),
-    NodeParam("record.writer", "thread", "", "where the bag is written: process (a child process with its own "
-              "GIL: the step loop pays a few us a message) or thread (a thread of this node, under its GIL)",
-              choices=WRITER_KINDS),
+    NodeParam("record.writer", "auto", "", "where the bag is written: process (a child process with its own "
+              "GIL: the step loop pays a few us a message), thread (a thread of this node, under its GIL), or "
+              "auto (default): process in realtime, thread in lockstep",
+              choices=WRITER_CHOICES),
     NodeParam("realtime.forecast_horizon", 8, "", "realtime: steps H of guideway/rail_forecast (published while a "
               "controller subscribes; it must cover the controller's lead plus the rail's transport delay plus "
               "realtime.forecast_every)", 1, 20),

@@ -8,17 +8,23 @@ nor needs, the EMS vehicle's ``vehicle/gaps``, gets a subscription of its own wh
 recorded. Lockstep runs record with ``overflow="wait"`` (a complete record matters more than
 pace), realtime runs with ``overflow="drop"`` (never stall the schedule; drops are counted).
 
-Where the bag is written (``record.writer``): by default (``thread``) in a
-:class:`maglev_guideway.bag.BagWriter` thread of the node, under the node's GIL: whenever the step
-loop lets go of the GIL (a DDS write, the sleep to the next deadline) that thread takes it, and
-the step waits (the 5-minute realtime soak published 85.7 % of the steps so, 99.993 % without
-recording). With ``record.writer: process`` it runs in a child process,
-:class:`maglev_guideway.bag.BagWriterProcess`: the MCAP work (CDR clean-up, ``add_message``, chunk
-compression: about 30 µs a message, 3 messages a step at 1 kHz) then runs under the child's own
-GIL, and the node pays a few µs a message to batch the bytes into a pipe. That needs a core to
-spare: on a 2-core machine that the two 1 kHz nodes saturate, the child (at idle priority in
-realtime, so as not to take a step's core) falls behind and the node's queue grows, bounded by
-``max_queue_bytes`` (README, "Recording").
+Where the bag is written (``record.writer``,
+:func:`maglev_guideway.bag.writer_process.writer_kind`): in a
+:class:`maglev_guideway.bag.BagWriter` thread of the node (``thread``), under the node's GIL:
+whenever the step loop lets go of the GIL (a DDS write, the sleep to the next deadline) that
+thread takes it, and the step waits. Or in a child process (``process``,
+:class:`maglev_guideway.bag.BagWriterProcess`): the MCAP work (CDR clean-up, ``add_message``,
+chunk compression: about 30 µs a message, 3 messages a step at 1 kHz) then runs under the child's
+own GIL, and the node pays a few µs a message to batch the bytes into a pipe. ``auto`` (the
+default) is ``process`` in realtime, where the schedule comes first, and ``thread`` in lockstep,
+where nothing waits on a deadline and no extra process is needed. Realtime soaks side by side
+(``bench/soak.py --record-writer``, 75 s each, four pairs on this 2-core machine): the thread
+published 91.1–99.98 % of the steps with p50 lateness 2.6–209 ms, the process 99.73–99.88 % with
+p50 0.13–0.46 ms; in a 5-minute soak the thread's lateness grew minute by minute (p50 0.8 ms in
+the first, 170 ms in the fifth) and the process's did not (0.15–0.32 ms after the first). Where
+the machine is saturated, the child (at idle priority in realtime, so as not to take a step's
+core) falls behind and the node's queue grows, bounded by ``max_queue_bytes``; beyond it messages
+are dropped and counted, never the schedule (README, "Recording").
 
 Memory: glibc's mmap threshold is fixed at its initial 128 KiB where the chunk buffers live (in
 the child, or in the node with the thread writer), so that those buffers of a few hundred kB are
@@ -41,11 +47,12 @@ from ..linux import fix_mmap_threshold
 class Recorder:
     """Maps the node's relative topic names to a bag writer's absolute ones."""
 
-    def __init__(self, node: Node, writer: Any, names: Mapping[str, str]) -> None:
+    def __init__(self, node: Node, writer: Any, names: Mapping[str, str], kind: str) -> None:
         self._node = node
         self._writer = writer
         self._names = dict(names)
         self._warned = False
+        self.kind = kind        #: the writer's kind (``process`` | ``thread``, bag.writer_process.WRITER_KINDS)
 
     @property
     def ok(self) -> bool:
@@ -58,10 +65,11 @@ class Recorder:
         return self._writer.error
 
     def summary(self) -> dict[str, Any]:
-        """``recording_ok``, ``recording_error`` and the writer's counters, for the node's summary."""
+        """``recording_ok``, ``recording_error``, the writer's counters and its kind
+        (``recording_writer``: ``process`` or ``thread``), for the node's summary."""
         s = self._writer.status()
         return {"recording_ok": s.ok, "recording_error": s.error, "recording_path": str(s.path),
-                "recording_written": s.written, "recording_dropped": s.dropped}
+                "recording_written": s.written, "recording_dropped": s.dropped, "recording_writer": self.kind}
 
     def records(self, topic: str) -> bool:
         """True if the relative ``topic`` is being recorded."""
@@ -101,9 +109,9 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
                   parameters: Mapping[str, Any] | None = None, writer: str = "thread") -> Recorder | None:
     """A :class:`Recorder` for ``topics`` in the bag folder ``path``, or None ('' = off).
 
-    ``writer`` (``record.writer``): ``"thread"`` (:class:`~maglev_guideway.bag.BagWriter`, the
-    node's default) or ``"process"`` (:class:`~maglev_guideway.bag.BagWriterProcess`); see the
-    module docstring.
+    ``writer``: ``"thread"`` (:class:`~maglev_guideway.bag.BagWriter`) or ``"process"``
+    (:class:`~maglev_guideway.bag.BagWriterProcess`): ``writer_kind`` of ``record.writer``
+    (:func:`maglev_guideway.bag.writer_process.writer_kind`); see the module docstring.
 
     A topic that is not recordable (:data:`maglev_guideway.topics.RECORDABLE`) raises ValueError,
     naming it (a bad ``record.topics``: the node exits with status 2); so does a path that cannot
@@ -150,4 +158,4 @@ def open_recorder(node: Node, path: str, topics: Sequence[str], *, overflow: str
     if not status.ok:
         raise RecordPathError(status.error or f"cannot record to {path}")
     node.get_logger().info(f"recording {', '.join(specs)} to {path} ({writer} writer)")
-    return Recorder(node, bag, names)
+    return Recorder(node, bag, names, writer)
