@@ -101,5 +101,5 @@
       max_magnets: 1000            # magnets per message
     record:
       path: ''                     # MCAP rosbag2 folder ('' = no recording); in-process, log time = sim time
-      writer: thread               # thread: the MCAP written by a thread of the node; process: by a child process (own GIL)
+      writer: auto                 # auto: process in realtime, thread in lockstep; thread: the MCAP written by a thread of the node; process: by a child process (own GIL)
       topics: [vehicle/magnet_loads, guideway/rail_at_magnets, guideway/probes, guideway/profile, vehicle/gaps, vehicle/body_motion, /clock, /diagnostics]
