@@ -98,6 +98,7 @@ def writer_kind(choice: str, realtime: bool) -> str:
         return "process" if realtime else "thread"
     return choice
 
+
 #: a record's header: payload length, log time (ns), topic index (or a control code), flags
 _HEADER = struct.Struct("<IqHB")
 _FLAG_CLEAN = 1
