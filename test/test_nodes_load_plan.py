@@ -101,8 +101,11 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     ``stamp_ahead``, both named, and the run goes on. The guideway applies each row at its own
     stamp."""
     summary, bag = tmp_path / "gw.json", tmp_path / "bag"
+    # one loads message, then plans: on a slow machine more than the default 0.1 s of
+    # realtime.load_timeout_s can pass before the plan's rows are due, and the guideway would have
+    # dropped the magnet (that case is the next test's)
     guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}",
-                                           "-p", f"record.path:={bag}"])
+                                           "-p", f"record.path:={bag}", "-p", "realtime.load_timeout_s:=30.0"])
     rails, forecasts, loads, plans = _controller(ros)
     newest = wait_until(lambda: stamp_to_ns(rails[-1].header.stamp) if rails else None, 30.0, "a rail message")
     loads.publish(_msg(newest + 20 * DT_NS, ["m"], [6.0], [SPEED], [1.0e5]))
@@ -131,7 +134,7 @@ def test_a_realtime_load_plan_adds_the_loads_of_several_steps(ros, tmp_path) -> 
     assert applied(s_ns) == [1.0e5]
     s = json.loads(summary.read_text())
     assert s["rejected_by_reason"] == {"plan_length": 1, "stamp_ahead": 1}, s["rejected_by_reason"]
-    assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1, s
+    assert s["plans"] == 1 and s["accepted"] == 2 and s["forecasts"] >= 1 and s["load_timeouts"] == 0, s
     assert s["recording_writer"] == "process"     # record.writer auto: a child process in realtime
 
 
