@@ -7,8 +7,8 @@ Per plan of H steps, as the node runs them (``_plan_steps``, ``_publish_forecast
 ``_prepare_next_forecast``): the H strong steps of the line (``GuidewaySim.step_strong``), the
 forecast of the next plan (``forecast``; its magnet-dependent part was prepared the plan before),
 its wire vector (``encode``: ``to_vector`` and the CDR encoding), and the magnet-dependent part of
-the plan after (``prepare``: each touched span's track advanced, remapped where a footprint
-crossed a joint, its far ends evaluated). The forces are the vehicle's static load with a small
+the plan after (``prepare``: each touched span's track advanced, or built afresh where a
+footprint crossed a joint, its far ends evaluated). The forces are the vehicle's static load with a small
 random part; the magnets move at the vehicle's speed from where the whole train has just come onto
 the line (its last magnet at 1 m; 400 plans of 5 steps at 100 km/h then cross about 56 m).
 

@@ -164,6 +164,14 @@ def _read_doubles(data: bytes, offset: int) -> tuple[FloatArray, int]:
     return np.frombuffer(data, "<f8", count, offset), offset + 8 * count
 
 
+def _read_arrays(data: bytes, offset: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The position, velocity and effort sequences of a JointState whose names end at ``offset``."""
+    position, offset = _read_doubles(data, offset)
+    velocity, offset = _read_doubles(data, offset)
+    effort, _ = _read_doubles(data, offset)
+    return position, velocity, effort
+
+
 def decode_joint_state(data: bytes) -> JointStateData:
     """The fields of the CDR bytes of a ``sensor_msgs/msg/JointState``.
 
@@ -190,9 +198,7 @@ def _decode(data: bytes) -> tuple[JointStateData, int]:
             name, offset = _read_string(data, offset)
             names.append(name)
         names_end = offset
-        position, offset = _read_doubles(data, offset)
-        velocity, offset = _read_doubles(data, offset)
-        effort, offset = _read_doubles(data, offset)
+        position, velocity, effort = _read_arrays(data, offset)
     except (struct.error, UnicodeDecodeError) as exc:
         raise WireError(f"not a CDR JointState: {exc}") from exc
     return JointStateData(sec * NS_PER_S + nanosec, frame_id, tuple(names), position, velocity, effort), names_end
@@ -236,9 +242,7 @@ class JointStateDecoder:
                                       block[2])
             try:                        # the same names: the arrays after them, one by one
                 sec, nanosec = _STAMP.unpack_from(data, 4)
-                position, offset = _read_doubles(data, self._names_end)
-                velocity, offset = _read_doubles(data, offset)
-                effort, offset = _read_doubles(data, offset)
+                position, velocity, effort = _read_arrays(data, self._names_end)
             except struct.error as exc:
                 raise WireError(f"not a CDR JointState: {exc}") from exc
             return JointStateData(sec * NS_PER_S + nanosec, last.frame_id, last.name, position, velocity, effort)
