@@ -41,9 +41,9 @@ def statuses(diags: list[Any]) -> list[tuple[DiagnosticStatus, dict[str, str]]]:
             if s.name.startswith("guideway_node")]
 
 
-def first_index(diags: list[Any], predicate: Any) -> tuple[int] | None:
-    """(index,) of the first status whose values satisfy ``predicate``, or None."""
-    return next(((i,) for i, (_, v) in enumerate(statuses(diags)) if predicate(v)), None)
+def first_index(diags: list[Any], predicate: Any, start: int = 0) -> tuple[int] | None:
+    """(index,) of the first status from ``start`` on whose values satisfy ``predicate``, or None."""
+    return next(((i,) for i, (_, v) in enumerate(statuses(diags)) if i >= start and predicate(v)), None)
 
 
 def set_double(ros: Any, name: str, value: float) -> None:
@@ -106,10 +106,13 @@ def test_a_best_effort_publisher_is_not_counted_as_one_that_can_deliver(ros) -> 
     assert "0 publisher(s) matched" in log and "Best effort publisher and reliable subscription" in log
 
     # one real controller beside it is one controller, not two (was: WARN "two controllers")
+    # Only the reports from here on count: a full-suite run once found a report at the old 0.2 s
+    # timeout (WARN "waiting 3.1 s", 1 matched and 1 that cannot deliver) before this point.
     set_double(ros, "lockstep.timeout_s", 3600.0)
     reliable = ros.node.create_publisher(JointState, LOADS, pub_qos(topics.MAGNET_LOADS))
     ros.wait_for_subscribers(reliable)
-    (first,) = wait_until(lambda: first_index(diags, lambda v: v.get("load_publishers") == "1"), 15.0,
+    since = len(statuses(diags))
+    (first,) = wait_until(lambda: first_index(diags, lambda v: v.get("load_publishers") == "1", since), 15.0,
                           "a report that sees the reliable publisher")
     wait_until(lambda: len(statuses(diags)) > first + 3, 15.0, "three more reports")
     later = statuses(diags)[first:first + 4]
