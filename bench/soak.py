@@ -1,23 +1,28 @@
 """Soak: guideway_node + vehicle_node in realtime at 1 kHz with recording, for a given duration.
 
 Prints, and with --json as the last line: the resident memory (RSS) of both nodes, and of the
-guideway's bag writer process (with ``--record-writer process``; ``rss_recorder_mb``),
-sampled every ``--sample-s`` seconds and its growth per minute after the first minute (least squares), the
-guideway's RSS gained by mapping over the same span (``[heap]``, ``[anon]``, files: from
+guideway's bag writer process (with ``--record-writer process``; ``rss_recorder_mb``), sampled
+every ``--sample-s`` seconds and its growth per minute after the first minute (least squares),
+the guideway's RSS gained by mapping over the same span (``[heap]``, ``[anon]``, files: from
 /proc/PID/smaps), the fraction of the guideway's steps published, its lateness percentiles per
-minute (p50, p99, p99.9), after the first minute the share of wall time its busiest thread (the
-main thread, which steps and takes the loads) ran on a CPU and the share it was runnable but waited for a free core
-(/proc/PID/task/TID/schedstat: the machine's part of the lateness), the 1-minute load
-average, and a check of the bag with an independent reader (``rosbags``: every message of
-metadata.yaml read back). DDS stays on loopback with a leased domain id. Beside the nodes, for
-the same wall time, an empty loop on the same 1 ms schedule measures the machine's own floor of
-the lateness (``machine_floor``: the wake-up latency that no step can remove).
+minute (p50, p99, p99.9) and the scheduling policy its loop ran under (``--thread-priority``),
+after the first minute the share of wall time its busiest thread (the main thread, which steps
+and takes the loads) ran on a CPU and the share it was runnable but waited for a free core
+(/proc/PID/task/TID/schedstat: the machine's part of the lateness), the 1-minute load average,
+the share of the machine's CPU time that the hypervisor gave to other guests
+(``cpu_steal_fraction``, /proc/stat; also per minute of the soak, beside the lateness of each
+minute of the node, which starts its minutes a moment earlier, at its start-up), and a check of the bag with an independent reader
+(``rosbags``: every message of metadata.yaml read back). DDS stays on loopback with a leased
+domain id. Beside the nodes, for the same wall time, an empty loop on the same 1 ms schedule
+measures the machine's own floor of the lateness (``machine_floor``: the wake-up latency that no
+step can remove).
 
     python bench/soak.py --duration 300                 # the 5-minute soak of the issue
     python bench/soak.py --duration 60 --vehicle-config config/vehicle_ems.yaml   # refused at 1 kHz: see --help
     python bench/soak.py --duration 180 --tracemalloc 30   # where the guideway's memory goes
     python bench/soak.py --duration 150 --no-record        # RSS without the recorder (bisecting)
     python bench/soak.py --duration 60 --record-writer process  # the bag written by a child process
+    python bench/soak.py --duration 300 --thread-priority 50      # both loops under SCHED_FIFO 50
 
 ``--tracemalloc PERIOD`` runs the guideway under :mod:`tracemalloc` (a wrapper of this bench,
 nothing in the node), traced from 20 s on with a snapshot every PERIOD seconds, and reports the
@@ -80,7 +85,8 @@ runpy.run_module("maglev_guideway.nodes.guideway_node", run_name="__main__", alt
 #: loop on the nodes' schedule (deadline_k = t0 + k·1 ms, ``time.sleep`` to each, the lateness of
 #: each wake-up), run beside the nodes for the same wall time. What a step does not change is in
 #: it: the kernel's and the hypervisor's wake-up latency, and the cores the nodes leave free.
-#: Prints one line of JSON: p50, p99, p99.9 and max lateness (ms) and the fraction over 1 ms.
+#: Prints one line of JSON: p50, p99, p99.9 and max lateness (ms), the fraction over 1 ms, and the
+#: p99 of each minute (of 60 000 deadlines).
 FLOOR_PROBE = r"""
 import json, sys, time
 duration, period, late = float(sys.argv[1]), 1e-3, []
@@ -96,10 +102,13 @@ while True:
     late.append(now - deadline)
     if now - t0 > duration:
         break
-late.sort()
-q = lambda p: 1e3 * late[min(len(late) - 1, int(p / 100 * len(late)))]
-print(json.dumps({"steps": len(late), "p50_ms": q(50), "p99_ms": q(99), "p999_ms": q(99.9),
-                  "max_ms": 1e3 * late[-1], "over_1ms_fraction": sum(x > 1e-3 for x in late) / len(late)}))
+def q(values, p):
+    values = sorted(values)
+    return 1e3 * values[min(len(values) - 1, int(p / 100 * len(values)))]
+minutes = [late[i:i + 60000] for i in range(0, len(late), 60000)]
+print(json.dumps({"steps": len(late), "p50_ms": q(late, 50), "p99_ms": q(late, 99), "p999_ms": q(late, 99.9),
+                  "max_ms": 1e3 * max(late), "over_1ms_fraction": sum(x > 1e-3 for x in late) / len(late),
+                  "p99_ms_by_minute": [q(m, 99) for m in minutes]}))
 """
 
 
@@ -179,6 +188,38 @@ def busiest_thread_shares(first: tuple[float, dict[int, tuple[float, float]]],
     return {"busiest_thread_cpu_fraction": cpu / (t1 - t0), "busiest_thread_runqueue_wait_fraction": wait / (t1 - t0)}
 
 
+def cpu_times() -> list[int]:
+    """The machine's CPU time counters (/proc/stat's ``cpu`` line: user nice system idle iowait
+    irq softirq steal ..., in clock ticks); [] where there is none."""
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    except (OSError, ValueError, IndexError):
+        return []
+
+
+def steal_by_minute(readings: list[tuple[float, list[int]]]) -> list[float | None]:
+    """:func:`steal_fraction` of each whole minute from timed :func:`cpu_times` readings (the
+    readings nearest each minute's ends)."""
+    if len(readings) < 2:
+        return []
+    out: list[float | None] = []
+    for minute in range(int(readings[-1][0] // 60.0)):
+        start = min(readings, key=lambda r: abs(r[0] - 60.0 * minute))
+        end = min(readings, key=lambda r: abs(r[0] - 60.0 * (minute + 1)))
+        out.append(steal_fraction(start[1], end[1]))
+    return out
+
+
+def steal_fraction(before: list[int], after: list[int]) -> float | None:
+    """The share of the machine's CPU time between two :func:`cpu_times` readings that the
+    hypervisor gave to other guests (``steal``): time when no task of this machine could run,
+    FIFO or not."""
+    if len(before) < 8 or len(after) < 8:
+        return None
+    delta = [b - a for a, b in zip(before[:8], after[:8])]
+    return delta[7] / sum(delta) if sum(delta) > 0 else None
+
+
 def growth_per_minute(samples: list[tuple[float, float]], after: float = 60.0) -> float:
     """MB/min, the least-squares slope of RSS against time for the samples after ``after`` s."""
     pts = [(t, m) for t, m in samples if t >= after and m == m]
@@ -256,9 +297,21 @@ def main() -> int:
     parser.add_argument("--record-writer", choices=("process", "thread"), default=None,
                         help="the guideway's record.writer (default: the node's default, auto: process in realtime)")
     parser.add_argument("--no-vehicle", action="store_true", help="the guideway alone, at zero load (bisecting RSS)")
+    parser.add_argument("--thread-priority", type=int, default=0, metavar="N",
+                        help="both nodes' realtime.thread_priority: SCHED_FIFO priority of their loop threads "
+                             "(1..99; 0, default: the OS default policy)")
+    parser.add_argument("--guideway-param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="one more -p of the guideway node (repeatable), e.g. profile.rate:=0.0 (bisecting)")
     parser.add_argument("--tracemalloc", type=float, default=None, metavar="PERIOD",
                         help="run the guideway under tracemalloc, a snapshot every PERIOD s (see above)")
     args = parser.parse_args()
+    if not args.no_record:
+        try:
+            import rosbags.rosbag2  # noqa: F401 - the bag check at the end needs it: fail now, not after the soak
+        except ImportError:
+            print("soak: the bag check needs rosbags (pip install rosbags, or the package's test extra); "
+                  "--no-record soaks without it", file=sys.stderr)
+            return 2
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="maglev_soak_"))
     work.mkdir(parents=True, exist_ok=True)
     bag, summary = work / "bag", work / "guideway.json"
@@ -274,6 +327,10 @@ def main() -> int:
             gw_args += ["-p", f"record.path:={bag}"]
             if args.record_writer:
                 gw_args += ["-p", f"record.writer:={args.record_writer}"]
+        for extra in args.guideway_param:
+            gw_args += ["-p", extra]
+        priority = ["-p", f"realtime.thread_priority:={args.thread_priority}"]
+        gw_args += priority
         command = procs.node_command("guideway_node", gw_args)
         if args.tracemalloc is not None:
             trace_dir = work / "tracemalloc"
@@ -284,10 +341,11 @@ def main() -> int:
         guideway = procs.start(command, env, work / "guideway.log")
         vehicle = None if args.no_vehicle else procs.start(procs.node_command("vehicle_node", [
             "--params-file", str(args.vehicle_config), "-p", "mode:=realtime", "-p", "speed:=0.0",
-            "-p", "start_position:=12.0", "-p", "end_position:=1.0e5"]), env, work / "vehicle.log")
+            "-p", "start_position:=12.0", "-p", "end_position:=1.0e5", *priority]), env, work / "vehicle.log")
         floor = subprocess.Popen([sys.executable, "-c", FLOOR_PROBE, repr(max(1.0, args.duration - 2.0))],
                                  stdout=subprocess.PIPE, text=True)
         t0 = time.monotonic()
+        ticks: list[tuple[float, list[int]]] = []   # the machine's CPU counters at each sample
         samples: dict[str, list[tuple[float, float]]] = {"guideway": [], "vehicle": [], "recorder": []}
         maps: list[dict[str, int]] = []      # the guideway's RSS by mapping after the first minute, and at the end
         sched: list[tuple[float, dict[int, tuple[float, float]]]] = []   # its threads' CPU and wait, after 1 min
@@ -296,6 +354,7 @@ def main() -> int:
             samples["guideway"].append((t, rss_mb(guideway.pid)))
             samples["vehicle"].append((t, rss_mb(vehicle.pid) if vehicle is not None else float("nan")))
             samples["recorder"].append((t, children_rss_mb(guideway.pid)))
+            ticks.append((t, cpu_times()))
             if t >= 60.0:
                 sched.append((t, thread_schedstat(guideway.pid)))
             if t >= 60.0 and not maps:
@@ -303,6 +362,7 @@ def main() -> int:
             time.sleep(min(args.sample_s, max(0.0, args.duration - t)))
         if maps:
             maps.append(rss_by_mapping(guideway.pid))
+        ticks.append((time.monotonic() - t0, cpu_times()))
         try:
             floor_out = floor.communicate(timeout=30.0)[0]
         except subprocess.TimeoutExpired:
@@ -321,6 +381,7 @@ def main() -> int:
         "skipped_steps": gw.get("skipped_steps"), "overruns": gw.get("overruns"),
         "lateness_p50_ms": gw.get("lateness_p50_ms"), "lateness_p99_ms": gw.get("lateness_p99_ms"),
         "lateness_max_ms": gw.get("lateness_max_ms"), "lateness_by_minute": gw.get("lateness_by_minute"),
+        "realtime_scheduling": gw.get("realtime_scheduling"),
         "rss_guideway_mb": [round(m, 1) for _, m in samples["guideway"]],
         "rss_vehicle_mb": [round(m, 1) for _, m in samples["vehicle"]],
         "rss_growth_guideway_mb_per_min": growth_per_minute(samples["guideway"]),
@@ -330,6 +391,8 @@ def main() -> int:
         "rss_growth_guideway_by_mapping_kb": mapping_growth(*maps) if len(maps) == 2 else None,
         **(busiest_thread_shares(sched[0], sched[-1]) if len(sched) >= 2 else {}),
         "load_average_1min": os.getloadavg()[0],
+        "cpu_steal_fraction": steal_fraction(ticks[0][1], ticks[-1][1]) if ticks else None,
+        "cpu_steal_fraction_by_minute": steal_by_minute(ticks),
         "machine_floor": json.loads(floor_out.strip().splitlines()[-1]) if floor_out.strip() else None,
     }
     if not args.no_record:

@@ -94,6 +94,8 @@
       stamp_tolerance_s: 0.05      # s, runtime; loads stamped further ahead of the guideway's clock: rejected (stamp_ahead)
       forecast_horizon: 8          # steps of guideway/rail_forecast (for a controller that subscribes: lead + delay + every)
       forecast_every: 4            # steps between two forecasts (1 .. forecast_horizon); the controller reads the newest
+      thread_priority: 0           # SCHED_FIFO priority (1..99) of the stepping thread (ros2_control's loop: 50); 0 = the
+                                   # OS default. Needs CAP_SYS_NICE or ulimit -r >= it; refused: a warning, the default
     limits:                        # runtime; loads beyond these are rejected (counted in /diagnostics)
       max_force: 1.0e7             # N per magnet, |effort|
       max_speed: 500.0             # m/s, |velocity| (the paper's sweeps reach 1500 km/h = 417 m/s)

@@ -12,17 +12,29 @@ bag writer's child process (:mod:`.bag.writer_process`); each is a no-op elsewhe
   size creeps up in anonymous memory that tracemalloc does not see (``bench/soak.py`` reports the
   growth by mapping). Fixing the threshold at its initial 128 KiB keeps those buffers mapped and
   unmapped. An explicit ``MALLOC_MMAP_THRESHOLD_`` in the environment is left alone.
+* :func:`use_fifo_scheduling`: ``sched_setscheduler(SCHED_FIFO)`` for the calling thread, the
+  realtime loops' ``realtime.thread_priority``. Under the default policy (SCHED_OTHER, the
+  completely fair scheduler) a thread woken at its deadline waits in the run queue while the
+  other processes of the co-simulation (the other node, the bag writer, DDS threads) finish
+  their slices: on this project's 2-core machine the guideway's stepping thread spent 5–10 % of
+  the wall time runnable but not running (``bench/soak.py``), and that wait is lateness. A
+  SCHED_FIFO thread preempts every SCHED_OTHER one on its core at once. It is what ros2_control's
+  controller manager does for its loop (SCHED_FIFO, priority 50; its user documentation,
+  "Determinism"). It needs CAP_SYS_NICE or an ``rtprio`` limit (``ulimit -r``,
+  /etc/security/limits.conf) at least the priority. ``SCHED_RESET_ON_FORK`` keeps children (a
+  bag writer process) on the default policy.
 """
 from __future__ import annotations
 
 import ctypes
+import errno
 import functools
 import os
 import signal
 import sys
 from typing import Any
 
-__all__ = ["MMAP_THRESHOLD", "die_with_parent", "fix_mmap_threshold", "libc_function"]
+__all__ = ["MMAP_THRESHOLD", "die_with_parent", "fix_mmap_threshold", "libc_function", "use_fifo_scheduling"]
 
 #: prctl(2) option: the signal a child gets when its parent dies
 _PR_SET_PDEATHSIG = 1
@@ -68,3 +80,23 @@ def fix_mmap_threshold(threshold: int = MMAP_THRESHOLD) -> bool:
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     return bool(mallopt(_M_MMAP_THRESHOLD, int(threshold)))
+
+
+def use_fifo_scheduling(priority: int) -> str:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (1–99; its children under the
+    default policy); see the module docstring. Returns '' when set, else why not (the OS refused:
+    the errno's text and what it needs; or no such policy off Linux). 0 changes nothing ('')."""
+    if priority == 0:
+        return ""
+    if not (1 <= priority <= 99):
+        raise ValueError(f"priority = {priority!r} must be 0 (off) or 1..99")
+    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
+        return "SCHED_FIFO is not available on this platform"
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))   # 0: the calling thread (Linux)
+    except OSError as exc:
+        need = (f"; it needs CAP_SYS_NICE or an rtprio limit >= {priority} (ulimit -r, "
+                "/etc/security/limits.conf)") if exc.errno == errno.EPERM else ""
+        return f"sched_setscheduler(SCHED_FIFO, {priority}) failed: {exc.strerror}{need}"
+    return ""

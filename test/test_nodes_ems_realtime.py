@@ -120,18 +120,21 @@ def test_explicit_coupling_is_refused_at_1ms_and_a_rejected_answer_ends_the_run(
     assert s["rejected"] >= 5
 
 
-def run_realtime(ros: RosHarness, tmp_path, until_sim_s: float | None = None, wall_s: float | None = None) -> dict:
-    """guideway_node and vehicle_node in realtime mode; run until the guideway's output stamps
-    span ``until_sim_s`` (an event, waited for with a timeout) or for ``wall_s`` of wall time;
-    stop both (exit 0) and return the guideway's summary."""
+def run_realtime(ros: RosHarness, tmp_path, until_sim_s: float | None = None, wall_s: float | None = None,
+                 both: tuple[str, ...] = ()) -> dict:
+    """guideway_node and vehicle_node in realtime mode (``both``: more arguments of both); run
+    until the guideway's output stamps span ``until_sim_s`` (an event, waited for with a timeout)
+    or for ``wall_s`` of wall time; stop both (exit 0) and return the guideway's summary, with the
+    vehicle's under ``vehicle``."""
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState
 
-    summary = tmp_path / "rt.json"
+    summary, vehicle_summary = tmp_path / "rt.json", tmp_path / "rt_vehicle.json"
     states = ros.collect(JointState, "guideway/rail_at_magnets", qos_profile_sensor_data)  # matches any QoS
-    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}"])
+    guideway = ros.start("guideway_node", ["-p", "mode:=realtime", "-p", f"summary_path:={summary}", *both])
     vehicle = ros.start("vehicle_node", ["--params-file", str(CONFIG / "vehicle.yaml"), "-p", "mode:=realtime",
-                                         "-p", "end_position:=1.0e5"])
+                                         "-p", "end_position:=1.0e5", "-p", f"summary_path:={vehicle_summary}",
+                                         *both])
     ros.wait_for_publishers("vehicle/magnet_loads")
     ros.wait_for_publishers("guideway/rail_at_magnets")
     if until_sim_s is not None:
@@ -146,17 +149,37 @@ def run_realtime(ros: RosHarness, tmp_path, until_sim_s: float | None = None, wa
     assert vehicle.poll() is None, ros.log_of(vehicle)
     assert procs.stop(vehicle) == 0, ros.log_of(vehicle)
     assert procs.stop(guideway) == 0, ros.log_of(guideway)
-    return json.loads(summary.read_text())
+    return {**json.loads(summary.read_text()), "vehicle": json.loads(vehicle_summary.read_text())}
+
+
+def fifo_granted(priority: int) -> bool:
+    """Whether this machine lets a thread of this user take SCHED_FIFO at ``priority`` (tried
+    in a thread that ends with it)."""
+    import threading
+
+    from maglev_guideway.linux import use_fifo_scheduling
+
+    answer: list[str] = []
+    thread = threading.Thread(target=lambda: answer.append(use_fifo_scheduling(priority)))
+    thread.start()
+    thread.join(10.0)
+    return answer == [""]
 
 
 def test_realtime_mode_runs_publishes_and_reports_its_schedule(ros, tmp_path):
     """Functional: the realtime pair runs, the guideway steps on the wall clock, publishes, and
-    its summary reports the schedule figures. Their sizes depend on the machine: see below."""
-    s = run_realtime(ros, tmp_path, until_sim_s=0.5)
+    its summary reports the schedule figures. Their sizes depend on the machine: see below.
+    Both loops ask for ``realtime.thread_priority`` 1 and report what they got: SCHED_FIFO 1
+    where this user may take it, else the default policy with the OS's reason (the run goes
+    on either way)."""
+    s = run_realtime(ros, tmp_path, until_sim_s=0.5, both=("-p", "realtime.thread_priority:=1"))
     assert s["mode"] == "realtime" and s["sim_time_s"] >= 0.5 and s["steps"] > 0
     assert 0.0 < s["published_fraction"] <= 1.0, s
     assert s["lateness_p99_ms"] is not None
     assert s["rejected"] == 0, s
+    expected = "SCHED_FIFO 1" if fifo_granted(1) else "SCHED_OTHER (SCHED_FIFO 1 refused: "
+    for who in (s, s["vehicle"]):
+        assert who["realtime_scheduling"].startswith(expected), who["realtime_scheduling"]
 
 
 @pytest.mark.timing

@@ -25,6 +25,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSCompatibility, QoSPro
 
 from ..bag.qos import QosProfile
 from ..blas import blas_threads
+from ..linux import use_fifo_scheduling
 from ..topics import Topic
 
 NS_PER_S = 1_000_000_000
@@ -208,8 +209,9 @@ def run_node(name: str, make_node: Callable[[], Any], config_errors: tuple[type[
 
     A node whose ``realtime_loop`` attribute is not None steps in this thread:
     ``realtime_loop(sleep)`` runs until ``sleep`` (a :class:`SpinningSleep`) says stop, and the
-    executor is spun inside its waits. After start-up the heap is frozen (:func:`freeze_heap`)
-    and the GIL switch interval shortened (:data:`GIL_SWITCH_INTERVAL`).
+    executor is spun inside its waits. Before it, the thread takes the node's
+    ``realtime_thread_priority`` (:func:`enter_realtime_scheduling`). After start-up the heap is
+    frozen (:func:`freeze_heap`) and the GIL switch interval shortened (:data:`GIL_SWITCH_INTERVAL`).
     """
     args = list(sys.argv if argv is None else argv)
     own = args[1:args.index("--ros-args")] if "--ros-args" in args else args[1:]
@@ -245,6 +247,27 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+def enter_realtime_scheduling(node: Node, priority: int) -> str:
+    """Put the calling thread (a realtime loop's: the steps and the executor's callbacks) under
+    SCHED_FIFO at ``priority`` (a node's ``realtime.thread_priority``; 0: the default policy;
+    :func:`maglev_guideway.linux.use_fifo_scheduling`). Logs the outcome, a warning when the OS
+    refuses (the loop then runs under the default policy, as it would at 0), and stores it in
+    ``node.realtime_scheduling`` for the summary and ``/diagnostics``: ``SCHED_OTHER``,
+    ``SCHED_FIFO <priority>`` or ``SCHED_OTHER (SCHED_FIFO <priority> refused: <why>)``; returns it."""
+    refused = use_fifo_scheduling(priority)
+    if priority == 0:
+        state = "SCHED_OTHER"
+    elif refused:
+        state = f"SCHED_OTHER (SCHED_FIFO {priority} refused: {refused})"
+        node.get_logger().warning(f"realtime.thread_priority = {priority}: {refused}; the loop runs under "
+                                  "the default policy")
+    else:
+        state = f"SCHED_FIFO {priority}"
+        node.get_logger().info(f"realtime loop under SCHED_FIFO, priority {priority} (realtime.thread_priority)")
+    node.realtime_scheduling = state
+    return state
+
+
 #: s, the interpreter's GIL switch interval in the node processes (CPython's default is 5 ms).
 #: The stepping thread gives the GIL up while it waits in the executor (and in BLAS calls); to
 #: get it back it waits until the holder (the bag writer's thread, when recording with
@@ -265,6 +288,7 @@ def _run(name: str, make_node: Callable[[], Any], config_errors: tuple[type[Base
             executor.add_node(node)
             loop = getattr(node, "realtime_loop", None)
             if loop is not None:      # realtime: the steps in this thread, the executor spun between them
+                enter_realtime_scheduling(node, getattr(node, "realtime_thread_priority", 0))
                 loop(SpinningSleep(executor, lambda: finished(node) or stop.is_set() or not rclpy.ok()))
             how = spin_until(executor, lambda: finished(node), stop=stop)
         except config_errors as exc:

@@ -13,6 +13,9 @@ are ``load_publishers_incompatible``, named with the reason in the waiting messa
 ``ros2 topic pub --qos-reliability best_effort`` is neither "a publisher matched" nor a second
 controller.
 
+Realtime: ``lateness_p99_ms``, ``published`` and ``realtime_scheduling`` (what the loop's thread
+got of ``realtime.thread_priority``: :func:`.common.enter_realtime_scheduling`).
+
 Recording: ``recording_ok``, ``recording_queued`` (messages handed to the bag writer that it has
 not written yet, in the node's batch, the pipe and the writer process: a backlog that grows is
 memory that grows) and ``recording_dropped``.
@@ -57,7 +60,7 @@ class GuidewayDiagnostics:
                        published_fraction=c["published"] / expected if expected else float("nan"),
                        lateness_p50_ms=lat.percentile(50) * 1e3, lateness_p99_ms=lat.percentile(99) * 1e3,
                        lateness_max_ms=(lat.max * 1e3 if lat.count else float("nan")),
-                       lateness_by_minute=lat.by_period())
+                       lateness_by_minute=lat.by_period(), realtime_scheduling=self.realtime_scheduling)
             if self._rt_cpu_start is not None and steps:    # the loop's thread: steps and callbacks
                 out["realtime_cpu_us_per_step"] = 1e6 * (time.thread_time() - self._rt_cpu_start) / steps
             if len(self._rt_strong_cpu) == 2 and self._rt_strong_cpu[1][0] > self._rt_strong_cpu[0][0]:
@@ -124,6 +127,7 @@ class GuidewayDiagnostics:
         if self.mode == "realtime":
             values["lateness_p99_ms"] = f"{s['lateness_p99_ms']:.3f}"
             values["published"] = s["published"]
+            values["realtime_scheduling"] = s["realtime_scheduling"]
         status = DiagnosticStatus(level=level, name=f"{self.get_name()}: simulation", message=message,
                                   hardware_id=self.get_fully_qualified_name(),
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])

@@ -124,6 +124,9 @@ class GuidewayNode(GuidewayDiagnostics, Node):
         self.frame_id: str = values["frame_id"]
         self.executor_kind: str = values["executor"]
         self.summary_path: str = values["summary_path"]
+        #: realtime: the loop thread's SCHED_FIFO priority, and the policy it got (.common.run_node)
+        self.realtime_thread_priority: int = values["realtime.thread_priority"]
+        self.realtime_scheduling = "SCHED_OTHER"
 
         self._lock = threading.RLock()
         self.counters: Counter[str] = Counter()

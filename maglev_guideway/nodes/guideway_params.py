@@ -11,6 +11,7 @@ from .. import topics
 from ..bag.writer_process import WRITER_CHOICES
 from ..config import ParamSpec
 from ..model import MODEL_KEY_SPECS
+from .schedule import THREAD_PRIORITY
 
 #: A node parameter from its default (``NodeParam("profile.rate", 20.0, "Hz", "...", 0.0, 1000.0,
 #: runtime=True)``): the package's one spec type.
@@ -87,6 +88,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
               "(the controller holds the newest and reads the steps it covers; fewer messages of a longer "
               "horizon: 4 with H = 8 sends 40 % fewer bytes a step than 1 with H = 5); at most "
               "realtime.forecast_horizon", 1, 20),
+    THREAD_PRIORITY,
     NodeParam("realtime.stamp_tolerance_s", 0.05, "s", "realtime: loads stamped further ahead of the "
               "guideway's clock than this are rejected (stamp_ahead)", 0.0, 3600.0, runtime=True),
     NodeParam("record.topics", list(topics.DEFAULT_RECORDED), "",

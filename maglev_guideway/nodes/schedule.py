@@ -9,6 +9,8 @@ when further behind than ``max_lag``, and a re-anchor (k0, t0) on reset and resu
 reset never looks like hours of lateness.
 
 Neither imports rclpy; both are tested without DDS (``test/test_nodes_schedule.py``).
+:data:`THREAD_PRIORITY` is the one parameter of both nodes that chooses the scheduling policy of
+the thread that keeps the realtime schedule.
 """
 from __future__ import annotations
 
@@ -19,6 +21,17 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+
+from ..config import ParamSpec
+
+#: Both nodes' ``realtime.thread_priority``: the SCHED_FIFO priority of the realtime loop's thread
+#: (:func:`maglev_guideway.linux.use_fifo_scheduling`), fixed at start-up.
+THREAD_PRIORITY: ParamSpec = ParamSpec.of(
+    "realtime.thread_priority", 0, "", "realtime: SCHED_FIFO priority (1..99) of the thread that steps and "
+    "spins the executor, as ros2_control's controller manager runs its loop (50); 0 (default): the OS's "
+    "default policy. It keeps a step woken at its deadline from waiting for the other processes' time "
+    "slices; it needs CAP_SYS_NICE or an rtprio limit (ulimit -r) >= the priority, and where the OS refuses "
+    "the node warns and runs under the default policy", 0, 99)
 
 
 class Verdict(str, enum.Enum):

@@ -108,6 +108,9 @@ class VehicleNode(Node):
         self.start_timeout_s: float = values["start_timeout_s"]
         self.summary_path: str = values["summary_path"]
         self.lead_steps: int = values["lead_steps"]
+        #: realtime: the loop thread's SCHED_FIFO priority, and the policy it got (.common.run_node)
+        self.realtime_thread_priority: int = values["realtime.thread_priority"]
+        self.realtime_scheduling = "SCHED_OTHER"
         if self.mode == "realtime":   # strong: on the guideway's rail forecast; explicit: the latest rail held
             try:
                 self.model.check_dt(self.dt, self.coupling)
@@ -764,6 +767,7 @@ class VehicleNode(Node):
             "short_leads": self._predictor.short_leads if self._predictor is not None else 0,
             "forecast_age_steps": {str(age): n for age, n in sorted(self._forecast_ages.items())},
             "strong_steps": self.counters["strong_steps"], "joined_mid_run": self.counters["joined_mid_run"],
+            "realtime_scheduling": self.realtime_scheduling if self.mode == "realtime" else None,
             "status_ok": bool(status.ok) and self.failure is None,
             "status": status.message if self.failure is None else f"{status.message}; error: {self.failure}",
             "error": self.failure,

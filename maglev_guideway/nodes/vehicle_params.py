@@ -7,6 +7,7 @@ field metadata of :class:`maglev_guideway.vehicle.VehicleParams`.
 from __future__ import annotations
 
 from ..config import ParamSpec
+from .schedule import THREAD_PRIORITY
 
 #: A node parameter from its default: the package's one spec type.
 NodeParam = ParamSpec.of
@@ -24,6 +25,7 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "with the end-of-step loads; realtime: run lead_steps ahead on the guideway's rail forecast; "
               "both stable at the controller's rate), explicit (loads from the latest rail, held over the "
               "step), auto (strong where the forces depend on the rail, e.g. ems)", choices=COUPLINGS),
+    THREAD_PRIORITY,
     NodeParam("lead_steps", 2, "", "realtime, strong coupling: steps L the loads are computed ahead of the "
               "guideway (at least the loads' transport delay in steps; the guideway's "
               "realtime.forecast_horizon must be >= L + the rail's delay + 1)", 0, 15),

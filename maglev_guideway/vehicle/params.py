@@ -77,8 +77,8 @@ CONTROLLERS: tuple[str, ...] = controller_names()
 CURRENT_LOOPS: tuple[str, ...] = ("coil", "first_order")
 
 #: The vehicle node's own keys (``nodes/vehicle_node.py`` NODE_PARAMS), allowed in its file.
-VEHICLE_NODE_KEYS: tuple[str, ...] = ("mode", "executor", "dt", "coupling", "lead_steps", "after_end_s",
-                                      "announce_end", "wait_warn_s", "start_timeout_s", "guideway_node",
+VEHICLE_NODE_KEYS: tuple[str, ...] = ("mode", "executor", "dt", "coupling", "realtime.thread_priority", "lead_steps",
+                                      "after_end_s", "announce_end", "wait_warn_s", "start_timeout_s", "guideway_node",
                                       "summary_path")
 
 
